@@ -1,0 +1,47 @@
+# battery-adv-env: two commands on a fresh machine.
+#   make demo   create .venv, install, run the paper reproduction
+#   make test   create .venv, install, lint + format check + tests + doctests
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+# The real PJM data lives outside the repository (never copy it in).
+export BATTERY_ADV_DATA ?= $(abspath $(CURDIR)/../shared/data/pjm)
+# Multi-threaded BLAS on these small matrices is 10-100x slower on this machine.
+export OPENBLAS_NUM_THREADS ?= 1
+export MPLBACKEND ?= Agg
+export PIP_CONSTRAINT := $(abspath constraints.txt)
+
+.PHONY: demo test bench lint format clean install
+
+install: $(VENV)/.installed
+
+# torch==2.13.0 first (the CPU wheel on disk), then the package with every extra the tests need.
+$(VENV)/.installed: pyproject.toml constraints.txt
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet torch==2.13.0
+	$(BIN)/python -m pip install --quiet -e ".[rl,dask,dev]"
+	touch $@
+
+demo: install
+	$(BIN)/battery-adv demo
+
+test: install
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/python -m pytest
+
+bench: install
+	$(BIN)/battery-adv bench
+
+lint: install
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+format: install
+	$(BIN)/ruff check --fix .
+	$(BIN)/ruff format .
+
+clean:
+	rm -rf $(VENV) .pytest_cache build *.egg-info
