@@ -10,3 +10,8 @@ from battery_adv_env.system import InputDrivenSystem, LiftedSystem
 
 __all__ = ["InputDrivenSystem", "LiftedSystem", "__version__"]
 __version__ = "0.1.0"
+
+# Register the Gymnasium ids on import (idempotent).
+from battery_adv_env.envs import register_envs  # noqa: E402
+
+register_envs()

@@ -38,5 +38,7 @@ class ChecksumError(ValueError):
 
     def __init__(self, mismatches: dict[str, tuple[str, str]]) -> None:
         self.mismatches = dict(mismatches)
-        lines = [f"{name}: expected sha256 {exp}, got {got}" for name, (exp, got) in mismatches.items()]
+        lines = [
+            f"{name}: expected sha256 {exp}, got {got}" for name, (exp, got) in mismatches.items()
+        ]
         super().__init__("sha256 mismatch for " + "; ".join(lines))

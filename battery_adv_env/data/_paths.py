@@ -6,7 +6,7 @@ import os
 import sys
 from pathlib import Path
 
-__all__ = ["ENV_VAR", "cache_dir", "data_dir", "default_source"]
+__all__ = ["ENV_VAR", "as_path", "cache_dir", "data_dir", "default_source"]
 
 ENV_VAR = "BATTERY_ADV_DATA"
 """Environment variable naming the directory that holds the Kaggle CSV files."""
@@ -15,10 +15,10 @@ _APP = "battery-adv-env"
 
 
 def cache_dir() -> Path:
-    """Return the user cache directory for the PJM files (it may not exist yet).
+    r"""Return the user cache directory for the PJM files (it may not exist yet).
 
     ``$XDG_CACHE_HOME/battery-adv-env/pjm`` when ``XDG_CACHE_HOME`` is set (on any
-    platform); otherwise ``%LOCALAPPDATA%\\battery-adv-env\\Cache\\pjm`` on Windows,
+    platform); otherwise ``%LOCALAPPDATA%\battery-adv-env\Cache\pjm`` on Windows,
     ``~/Library/Caches/battery-adv-env/pjm`` on macOS and
     ``~/.cache/battery-adv-env/pjm`` elsewhere.
 

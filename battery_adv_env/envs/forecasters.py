@@ -11,6 +11,7 @@ real demand ``S_0 .. S_{t-1}`` of the episode) as a keyword argument.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from typing import Any, ClassVar
 
 import numpy as np
@@ -36,7 +37,7 @@ def _check_rng(rng: Any) -> np.random.Generator:
     return rng
 
 
-class Forecaster:
+class Forecaster(ABC):
     """Base class of the package's forecasters (any matching callable works too).
 
     Attributes:
@@ -46,9 +47,9 @@ class Forecaster:
 
     needs_history: ClassVar[bool] = False
 
+    @abstractmethod
     def __call__(self, true_window: Any, t: int, rng: np.random.Generator) -> np.ndarray:
         """Return the forecast for the window, shape ``(H, p)``."""
-        raise NotImplementedError
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
@@ -59,7 +60,8 @@ class PerfectForecast(Forecaster):
 
     Example:
         >>> import numpy as np
-        >>> PerfectForecast()(np.array([[1.0], [2.0]]), 0, np.random.default_rng(0)).ravel().tolist()
+        >>> window = np.array([[1.0], [2.0]])
+        >>> PerfectForecast()(window, 0, np.random.default_rng(0)).ravel().tolist()
         [1.0, 2.0]
     """
 

@@ -1,0 +1,80 @@
+"""The Gymnasium battery-storage environment, its forecasters and its registered ids.
+
+Importing this module registers (idempotently) with Gymnasium:
+
+- ``BatteryAdv/BatteryStorage-v0``: PJM hourly load of the AEP region in GW,
+  ``T = 120``, power limits ``[10, 30]``;
+- ``BatteryAdv/BatteryStorageARIMA-v0``: the synthetic ARIMA series, ``T = 50``,
+  power limits ``[1, 5]``;
+
+both with the paper's system (``A = C = Q = R = 1``, ``B = -1``), ``x_0 = 1``
+and a perfect forecast over ``H = T`` steps. Keyword arguments of
+`BatteryStorageEnv` given to ``gymnasium.make`` override these.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from battery_adv_env.envs.battery import BatteryStorageEnv
+from battery_adv_env.envs.forecasters import (
+    Forecaster,
+    NoisyForecast,
+    PerfectForecast,
+    PersistenceForecast,
+)
+
+__all__ = [
+    "ENV_IDS",
+    "BatteryStorageEnv",
+    "Forecaster",
+    "NoisyForecast",
+    "PerfectForecast",
+    "PersistenceForecast",
+    "register_envs",
+]
+
+_ENTRY_POINT = "battery_adv_env.envs.battery:BatteryStorageEnv"
+
+#: The registered ids and their default keyword arguments.
+_SPECS: dict[str, dict[str, Any]] = {
+    "BatteryAdv/BatteryStorage-v0": {
+        "demand": "pjm",
+        "region": "AEP",
+        "episode_length": 120,
+        "u_min": 10.0,
+        "u_max": 30.0,
+    },
+    "BatteryAdv/BatteryStorageARIMA-v0": {
+        "demand": "arima",
+        "episode_length": 50,
+        "u_min": 1.0,
+        "u_max": 5.0,
+    },
+}
+
+ENV_IDS: tuple[str, ...] = tuple(_SPECS)
+
+
+def register_envs() -> None:
+    """Register the package's env ids with Gymnasium; calling it again does nothing.
+
+    The env truncates its own episodes after ``episode_length`` steps, so the
+    ids set no ``max_episode_steps`` (a ``TimeLimit`` would not follow an
+    overridden ``episode_length``).
+
+    Example:
+        >>> import gymnasium as gym
+        >>> from battery_adv_env.envs import register_envs
+        >>> register_envs()
+        >>> gym.spec("BatteryAdv/BatteryStorageARIMA-v0").kwargs["episode_length"]
+        50
+    """
+    import gymnasium as gym
+
+    for env_id, kwargs in _SPECS.items():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=_ENTRY_POINT, kwargs=dict(kwargs))
+
+
+register_envs()

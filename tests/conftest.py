@@ -1,0 +1,29 @@
+"""Fixtures shared by the whole test suite (keep this file small and free of global state)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+_DEFAULT_PJM_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "pjm"
+
+
+@pytest.fixture(scope="session")
+def pjm_dir() -> Path:
+    """The real PJM data directory: $BATTERY_ADV_DATA, else ../shared/data/pjm next to the repo.
+
+    Missing data fails the test on CI (CI == "true") and skips it elsewhere.
+    """
+    env = os.environ.get("BATTERY_ADV_DATA")
+    path = Path(env).expanduser() if env else _DEFAULT_PJM_DIR
+    if not (path / "AEP_hourly.csv").is_file():
+        msg = (
+            f"PJM data not found in {path} (set BATTERY_ADV_DATA or run `battery-adv data fetch` "
+            "and point BATTERY_ADV_DATA at the result)"
+        )
+        if os.environ.get("CI") == "true":
+            pytest.fail(msg)
+        pytest.skip(msg)
+    return path
