@@ -22,6 +22,8 @@ __all__ = ["format_rows", "median_ms", "run_benchmarks"]
 BENCHMARKS: list[tuple[str, str]] = [
     ("battery_adv_env.bench_mpc", "bench_mpc"),
     ("battery_adv_env.bench_mpc", "bench_jacobian"),
+    ("battery_adv_env.bench_attacks", "bench_cost_attack"),
+    ("battery_adv_env.bench_attacks", "bench_gradient_attack"),
 ]
 
 
