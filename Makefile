@@ -12,7 +12,7 @@ export OPENBLAS_NUM_THREADS ?= 1
 export MPLBACKEND ?= Agg
 export PIP_CONSTRAINT := $(abspath constraints.txt)
 
-.PHONY: demo test bench lint format clean install
+.PHONY: demo test bench readme lint format clean install
 
 install: $(VENV)/.installed
 
@@ -25,7 +25,12 @@ $(VENV)/.installed: pyproject.toml constraints.txt
 	touch $@
 
 demo: install
-	$(BIN)/battery-adv demo
+	$(BIN)/battery-adv reproduce --out results
+
+# Regenerate the README's results section and the figures it shows (docs/results/).
+readme: install
+	$(BIN)/battery-adv reproduce --out docs/results --readme README.md
+	$(BIN)/battery-adv bench > docs/results/bench.md
 
 test: install
 	$(BIN)/ruff check .

@@ -12,6 +12,6 @@ __all__ = ["InputDrivenSystem", "LiftedSystem", "__version__"]
 __version__ = "0.1.0"
 
 # Register the Gymnasium ids on import (idempotent).
-from battery_adv_env.envs import register_envs  # noqa: E402
+from battery_adv_env.envs import register_envs
 
 register_envs()

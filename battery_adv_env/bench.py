@@ -24,6 +24,8 @@ BENCHMARKS: list[tuple[str, str]] = [
     ("battery_adv_env.bench_mpc", "bench_jacobian"),
     ("battery_adv_env.bench_attacks", "bench_cost_attack"),
     ("battery_adv_env.bench_attacks", "bench_gradient_attack"),
+    ("battery_adv_env.bench_eval", "bench_reproduce"),
+    ("battery_adv_env.bench_eval", "bench_sweep"),
 ]
 
 

@@ -43,9 +43,13 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", action="store_true", help="print the rows as JSON")
     bench.set_defaults(func=_cmd_bench)
 
+    from agents.train import add_agent_commands
     from battery_adv_env.data.fetch import add_data_commands
+    from battery_adv_env.evaluation.reproduce import add_experiment_commands
 
     add_data_commands(sub)
+    add_experiment_commands(sub)
+    add_agent_commands(sub)
     return parser
 
 

@@ -13,7 +13,7 @@ from collections.abc import Iterator
 import gymnasium as gym
 import numpy as np
 
-__all__ = ["run_episode", "run_demo"]
+__all__ = ["run_demo", "run_episode"]
 
 
 def run_episode(env: gym.Env, controller, *, seed: int = 0, window=None) -> float:
@@ -49,7 +49,15 @@ def run_demo() -> Iterator[str]:
     from battery_adv_env.wrappers import ForecastAttack
 
     cases = [
-        ("PJM AEP 2015-01-10", "BatteryAdv/BatteryStorage-v0", "2015-01-10 00:00", 120, 10.0, 30.0, 7.0),
+        (
+            "PJM AEP 2015-01-10",
+            "BatteryAdv/BatteryStorage-v0",
+            "2015-01-10 00:00",
+            120,
+            10.0,
+            30.0,
+            7.0,
+        ),
         ("ARIMA seed 1", "BatteryAdv/BatteryStorageARIMA-v0", 1, 50, 1.0, 5.0, 1.0),
     ]
     yield "| episode | controller | forecast | cost J |"

@@ -1,0 +1,349 @@
+"""Closed-loop evaluation: receding-horizon episodes with every forecast window attacked.
+
+Beyond the paper's open-loop setting (one plan on one forecast), the
+controller here re-plans at every step of a `BatteryStorageEnv` episode on the
+forecast window it observes, and the `ForecastAttack` wrapper tampers with
+every window (the attack's full budget per window). The real demand drives
+the battery; the episode's cost is ``J`` of Eq. (2) of the applied actions on
+the real demand, ``x_0' Q x_0`` plus the stage costs. Rows have the columns of
+`battery_adv_env.evaluation.evaluate.COLUMNS` with ``setting="closed_loop"``;
+``size`` is the largest per-window perturbation and ``status`` /
+``plan_status`` list the distinct statuses met (joined by "|").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from battery_adv_env._validation import check_positive_int
+from battery_adv_env.evaluation.evaluate import (
+    COLUMNS,
+    AttackContext,
+    AttackSpec,
+    ControllerSpec,
+    _as_values,
+    _check_deltas,
+    _check_jobs,
+    _chunks,
+    _controller_spec,
+    _paper_system,
+    _row_seed,
+    get_attack,
+    run_tasks,
+)
+from battery_adv_env.system import InputDrivenSystem
+
+__all__ = ["closed_loop_evaluate", "run_episode"]
+
+
+def run_episode(
+    demand: Any,
+    controller: Any,
+    *,
+    attack: Any = None,
+    episode_length: int | None = None,
+    x0: Any = 1.0,
+    u_min: Any = -np.inf,
+    u_max: Any = np.inf,
+) -> dict[str, Any]:
+    """Run one receding-horizon episode, optionally under `ForecastAttack`.
+
+    At each step ``t`` the controller plans ``horizon`` steps on the observed
+    forecast window (tampered by ``attack`` when given) from the current
+    state and applies the first action; the env clips it to ``[u_min, u_max]``
+    and steps the real dynamics with the real demand.
+
+    Args:
+        demand: the real demand, shape ``(L,)`` or ``(L, p)``, ``L >= episode_length``;
+            windows reaching past its end repeat its last value.
+        controller: a `Controller`; its ``horizon`` is the forecast window ``H``.
+        attack: an `Attack` run on every window, or None (perfect forecasts).
+        episode_length: number of steps ``T`` (default ``L``).
+        x0: the initial state, shape ``(n,)``.
+        u_min: the env's lower power limit (the actions are clipped to it).
+        u_max: the env's upper power limit.
+
+    Returns:
+        A dict with "u" (applied actions, shape ``(T, m)``), "x" (states, shape
+        ``(T + 1, n)``), "cost" (``J`` on the real demand), "sizes" (per-window
+        perturbation norms, shape ``(T,)``), "statuses" (attack statuses) and
+        "plan_statuses" (the plans' statuses).
+
+    Raises:
+        TypeError: if ``controller`` has no ``plan``/``horizon``.
+        ValueError: on a bad shape or ``episode_length > L``.
+
+    Example:
+        >>> import numpy as np
+        >>> from battery_adv_env import InputDrivenSystem
+        >>> from battery_adv_env.control import LQRController
+        >>> system = InputDrivenSystem.paper()
+        >>> S = 1.0 + 0.2 * np.sin(np.arange(12.0))
+        >>> ep = run_episode(S, LQRController(system, 12), episode_length=1)
+        >>> plan = LQRController(system, 12).plan(1.0, S)
+        >>> bool(np.allclose(ep["u"][0], plan.u[0]))
+        True
+    """
+    from battery_adv_env.envs import BatteryStorageEnv
+
+    if not (hasattr(controller, "plan") and hasattr(controller, "horizon")):
+        raise TypeError(f"`controller` must be a Controller, got {type(controller).__name__}")
+    system: InputDrivenSystem = controller.system
+    demand = system.check_series(demand, "demand")
+    T = (
+        demand.shape[0]
+        if episode_length is None
+        else check_positive_int(episode_length, "episode_length")
+    )
+    if demand.shape[0] < T:
+        raise ValueError(
+            f"`episode_length` must be <= the demand's length {demand.shape[0]}, got {T}"
+        )
+    H = controller.horizon
+    env: Any = BatteryStorageEnv(
+        system=system,
+        demand=demand,
+        episode_length=T,
+        forecast_horizon=H,
+        x0=system.check_x0(x0),
+        u_min=u_min,
+        u_max=u_max,
+    )
+    if attack is not None:
+        from battery_adv_env.wrappers import ForecastAttack
+
+        env = ForecastAttack(env, attack)
+    obs, info = env.reset(seed=0, options={"window": 0})
+    sizes, statuses, plan_statuses = [], [], []
+    for _ in range(T):
+        if attack is not None:
+            sizes.append(float(info["attack"].size))
+            statuses.append(str(info["attack"].status))
+        plan = controller.plan(obs["state"], obs["forecast"][:H])
+        plan_statuses.append(plan.status)
+        obs, _, _, _, info = env.step(plan.u[0])
+    base = env.unwrapped
+    u, x = base.actions, base.states
+    cost = float(np.einsum("ti,ij,tj->", x, system.Q, x) + np.einsum("ti,ij,tj->", u, system.R, u))
+    return {
+        "u": u,
+        "x": x,
+        "cost": cost,
+        "sizes": np.array(sizes if sizes else [0.0] * T),
+        "statuses": statuses,
+        "plan_statuses": plan_statuses,
+    }
+
+
+@dataclass(frozen=True)
+class _ClosedTask:
+    index: np.ndarray
+    values: np.ndarray
+    ids: tuple[str, ...]
+    controller: ControllerSpec
+    attacks: tuple[AttackSpec, ...]
+    deltas: tuple[float, ...]
+    x0: np.ndarray
+    norm: str
+    options: Mapping[str, Any]
+    seed: int
+    dataset: str
+    episode_length: int | None
+    u_min: Any
+    u_max: Any
+    keep_arrays: bool
+
+
+def _statuses(values: Sequence[str]) -> str:
+    return "|".join(dict.fromkeys(values)) or "ok"
+
+
+def _run_closed(task: _ClosedTask) -> list[dict[str, Any]]:
+    ctrl = task.controller.build()
+    rows: list[dict[str, Any]] = []
+
+    def emit(
+        r: int, attack: str, norm: str, method: str, delta: float, ep: dict, J0: float
+    ) -> None:
+        row = {
+            "dataset": task.dataset,
+            "setting": "closed_loop",
+            "controller": task.controller.kind,
+            "attack": attack,
+            "norm": norm,
+            "method": method,
+            "delta": float(delta),
+            "series": int(task.index[r]),
+            "series_id": task.ids[r],
+            "cost": ep["cost"],
+            "max_u": float(np.max(ep["u"])),
+            "l1_u": float(np.sum(np.abs(ep["u"]))),
+            "cost_increase": ep["cost"] - J0,
+            "bound": float("nan"),
+            "size": float(np.max(ep["sizes"])),
+            "status": _statuses(ep["statuses"]),
+            "plan_status": _statuses(ep["plan_statuses"]),
+            "target_before": float("nan"),
+            "target_after": float("nan"),
+        }
+        if task.keep_arrays:
+            row["forecast"] = task.values[r].copy()  # the real demand: each window is attacked anew
+            row["u"] = ep["u"]
+        rows.append(row)
+
+    def episode(r: int, attack: Any) -> dict[str, Any]:
+        return run_episode(
+            task.values[r],
+            ctrl,
+            attack=attack,
+            episode_length=task.episode_length,
+            x0=task.x0,
+            u_min=task.u_min,
+            u_max=task.u_max,
+        )
+
+    for r in range(task.values.shape[0]):
+        clean = episode(r, None)
+        emit(r, "original", "-", "-", 0.0, clean, clean["cost"])
+        for spec in task.attacks:
+            method = task.options.get("method", "fgsm") if spec.method is None else spec.method
+            for j, delta in enumerate(task.deltas):
+                seed = _row_seed(task.seed, int(task.index[r]), j, spec.name)
+                ctx = AttackContext(ctrl, ctrl.system, delta, task.norm, seed, task.options)
+                ep = episode(r, spec.factory(ctx))
+                emit(r, spec.name, task.norm, method, delta, ep, clean["cost"])
+    return rows
+
+
+def closed_loop_evaluate(
+    series: Any,
+    *,
+    attacks: Sequence[str | AttackSpec] = ("max_u", "l1_u", "random"),
+    deltas: Any = (0.3, 1.0, 3.0),
+    controller: Any = "mpc",
+    controller_options: Mapping[str, Any] | None = None,
+    horizon: int | None = None,
+    episode_length: int | None = None,
+    system: InputDrivenSystem | None = None,
+    x0: Any = 1.0,
+    norm: str = "l2",
+    method: str = "fgsm",
+    steps: int = 1,
+    attack_options: Mapping[str, Any] | None = None,
+    seed: int = 0,
+    dataset: str | None = None,
+    n_jobs: int | None = 1,
+    client: Any = None,
+    chunk_size: int | None = None,
+    keep_arrays: bool = False,
+    progress: bool | str = False,
+) -> pd.DataFrame:
+    """Run receding-horizon episodes on every series, clean and under every attack and budget.
+
+    Args:
+        series: a `SeriesSet` or an array of shape ``(n, L)`` / ``(n, L, p)``:
+            the real demand of each episode.
+        attacks: attack names or `AttackSpec` objects (see `evaluate`); each
+            is built once per series and budget and attacks every window.
+        deltas: the per-window budgets.
+        controller: "mpc" (default), "lqr" or a `Controller` (its horizon is the window).
+        controller_options: keyword arguments of the controller; for "mpc" its
+            ``u_min`` / ``u_max`` are also the env's power limits.
+        horizon: the planning horizon / forecast window ``H`` (default ``L``).
+        episode_length: steps per episode (default ``L``).
+        system: the plant (default: the paper's).
+        x0: the initial state.
+        norm: the budget's norm.
+        method: gradient attacks' method ("fgsm", "pgd", "adam").
+        steps: their iterations.
+        attack_options: extra options for the factories.
+        seed: the seed of every random draw.
+        dataset: the ``dataset`` column.
+        n_jobs: joblib workers.
+        client: a `dask.distributed.Client`.
+        chunk_size: series per task (see `evaluate`).
+        keep_arrays: add the ``forecast`` (the real demand, shape ``(L, p)``: every
+            window is attacked anew) and ``u`` (the applied actions) columns.
+        progress: show a tqdm bar on stderr (a string: the bar's label).
+
+    Returns:
+        A tidy DataFrame with the columns of `evaluate` and ``setting="closed_loop"``.
+
+    Raises:
+        TypeError: on a wrong type for an argument.
+        ValueError: on a bad shape, attack, norm or budget.
+
+    Example:
+        >>> import numpy as np
+        >>> S = 1.0 + 0.1 * np.sin(np.arange(16.0)).reshape(2, 8)
+        >>> df = closed_loop_evaluate(S, attacks=["random"], deltas=[0.5], controller="lqr",
+        ...                           horizon=4)
+        >>> len(df), sorted(set(df["setting"]))
+        (4, ['closed_loop'])
+    """
+    from battery_adv_env.attacks.base import check_norm
+
+    system = _paper_system() if system is None else system
+    if not isinstance(system, InputDrivenSystem):
+        raise TypeError(f"`system` must be an InputDrivenSystem, got {type(system).__name__}")
+    name, values, ids = _as_values(series, system.p)
+    dataset = dataset or name
+    L = values.shape[1]
+    H = L if horizon is None else check_positive_int(horizon, "horizon")
+    if isinstance(attacks, (str, AttackSpec)):
+        attacks = [attacks]
+    specs = tuple(get_attack(a) for a in attacks if a != "original")
+    options = {
+        "method": method,
+        "steps": check_positive_int(steps, "steps"),
+        **dict(attack_options or {}),
+    }
+    if isinstance(controller, str):
+        ctrl_spec = _controller_spec(controller, system, H, controller_options)
+    else:
+        ctrl_spec = _controller_spec(controller, system, controller.horizon, controller_options)
+    opts = dict(controller_options or {})
+    u_min = opts.get("u_min", -np.inf) if opts.get("u_min") is not None else -np.inf
+    u_max = opts.get("u_max", np.inf) if opts.get("u_max") is not None else np.inf
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise TypeError(f"`seed` must be an integer, got {seed!r}")
+    _check_jobs(n_jobs)
+    tasks = [
+        _ClosedTask(
+            idx,
+            values[idx],
+            tuple(ids[i] for i in idx),
+            ctrl_spec,
+            specs,
+            _check_deltas(deltas),
+            system.check_x0(x0),
+            check_norm(norm),
+            options,
+            int(seed),
+            dataset,
+            episode_length,
+            u_min,
+            u_max,
+            bool(keep_arrays),
+        )
+        for idx in _chunks(values.shape[0], chunk_size)
+    ]
+    results = run_tasks(
+        _run_closed,
+        tasks,
+        n_jobs=n_jobs,
+        client=client,
+        progress=bool(progress),
+        desc=progress if isinstance(progress, str) else "closed loop",
+    )
+    frame = pd.DataFrame([row for rows in results for row in rows])
+    order = {"original": -1, **{s.name: i for i, s in enumerate(specs)}}
+    frame["_a"] = frame["attack"].map(order)
+    frame = frame.sort_values(["_a", "delta", "series"], kind="stable").drop(columns="_a")
+    cols = list(COLUMNS) + (["forecast", "u"] if keep_arrays else [])
+    return frame[cols].reset_index(drop=True)
