@@ -12,7 +12,7 @@ export OPENBLAS_NUM_THREADS ?= 1
 export MPLBACKEND ?= Agg
 export PIP_CONSTRAINT := $(abspath constraints.txt)
 
-.PHONY: demo test bench readme lint format clean install
+.PHONY: demo test bench readme warmup lint format clean install
 
 install: $(VENV)/.installed
 
@@ -32,9 +32,14 @@ readme: install
 	$(BIN)/battery-adv reproduce --out docs/results --readme README.md
 	$(BIN)/battery-adv bench > docs/results/bench.md
 
+# The numba MPC kernels compile once (about a minute on a fresh machine) and are cached on disk.
+warmup: install
+	$(BIN)/python -c "from battery_adv_env.control.mpc import warm_up; print(f'MPC kernels ready in {warm_up():.1f} s')"
+
 test: install
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	@$(MAKE) --no-print-directory warmup
 	$(BIN)/python -m pytest
 
 bench: install

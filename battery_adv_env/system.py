@@ -34,6 +34,27 @@ def _readonly(arr: np.ndarray) -> np.ndarray:
     return arr
 
 
+def _factor_spd(K: np.ndarray) -> tuple[str, Any]:
+    """Factor the symmetric positive definite ``K``: Cholesky, or LU where rounding defeats it.
+
+    On long, open-loop unstable horizons the entries of ``M' Qbar M`` grow like
+    ``rho(A)^(2T)`` and swamp ``BlockDiag(R)`` in floating point, so the
+    Cholesky factorisation can fail although ``K`` is positive definite in exact
+    arithmetic; pivoted LU still solves such systems as well as rounding allows.
+    """
+    try:
+        return "cholesky", scipy.linalg.cho_factor(K, lower=True)
+    except np.linalg.LinAlgError:
+        return "lu", scipy.linalg.lu_factor(K)
+
+
+def _solve_factored(factor: tuple[str, Any], rhs: np.ndarray) -> np.ndarray:
+    kind, data = factor
+    if kind == "cholesky":
+        return scipy.linalg.cho_solve(data, rhs)
+    return scipy.linalg.lu_solve(data, rhs)
+
+
 @dataclass(frozen=True)
 class LiftedSystem:
     """The stacked matrices of Eq. (1)-(6) for one horizon ``T`` (read-only arrays).
@@ -61,7 +82,7 @@ class LiftedSystem:
     K: np.ndarray
     L: np.ndarray
     Psi: np.ndarray
-    K_chol: tuple[np.ndarray, bool] = field(repr=False)
+    K_chol: tuple[str, Any] = field(repr=False)
     _eig: list = field(default_factory=list, repr=False, compare=False)
 
     def k(self, x0: np.ndarray, S_flat: np.ndarray) -> np.ndarray:
@@ -69,8 +90,8 @@ class LiftedSystem:
         return self.M.T @ (self.Qbar @ (self.Phi @ x0 + self.N @ S_flat))
 
     def solve_K(self, rhs: np.ndarray) -> np.ndarray:
-        """Return ``K^-1 rhs`` through the cached Cholesky factor."""
-        return scipy.linalg.cho_solve(self.K_chol, rhs)
+        """Return ``K^-1 rhs`` through the cached factor of ``K``."""
+        return _solve_factored(self.K_chol, rhs)
 
     def dominant_eig(self) -> tuple[float, np.ndarray]:
         """Return ``(lambda1, v1)``: the largest eigenvalue of ``Psi`` and a unit eigenvector.
@@ -221,10 +242,10 @@ class InputDrivenSystem:
         K = np.kron(np.eye(T), self.R) + M.T @ QM
         K = 0.5 * (K + K.T)
         L = QM.T @ N
-        chol = scipy.linalg.cho_factor(K, lower=True)
-        Psi = L.T @ scipy.linalg.cho_solve(chol, L)
+        chol = _factor_spd(K)
+        Psi = L.T @ _solve_factored(chol, L)
         Psi = 0.5 * (Psi + Psi.T)
-        for arr in (Phi, M, N, Qbar, K, L, Psi, chol[0]):
+        for arr in (Phi, M, N, Qbar, K, L, Psi, chol[1][0]):
             _readonly(arr)
         return LiftedSystem(T, Phi, M, N, Qbar, K, L, Psi, chol)
 

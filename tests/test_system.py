@@ -129,3 +129,17 @@ def test_nonsymmetric_q_rejected():
 def test_bad_calls(call, match, exc):
     with pytest.raises(exc, match=match):
         call(InputDrivenSystem.paper())
+
+
+def test_lift_long_unstable_horizon_still_solves():
+    """K is PD in exact arithmetic; rounding must not make lift() fail (rho(A)^T ~ 1e8)."""
+    system = InputDrivenSystem(
+        np.array([[1.1, 0.3], [0.0, 1.05]]), np.eye(2), np.ones((2, 1)), np.eye(2), np.eye(2)
+    )
+    lifted = system.lift(190)
+    rng = np.random.default_rng(0)
+    rhs = rng.normal(size=lifted.K.shape[0])
+    z = lifted.solve_K(lifted.K @ rhs)
+    # the solve is backward stable: the residual is small relative to ||K|| ||z||
+    resid = np.linalg.norm(lifted.K @ z - lifted.K @ rhs)
+    assert resid <= 1e-10 * np.linalg.norm(lifted.K, 2) * np.linalg.norm(z)

@@ -519,7 +519,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         if client is not None:
             client.close()
     if args.readme:
-        update_readme(args.readme, render_readme_section(results))
+        image_dir = Path(os.path.relpath(Path(args.out), Path(args.readme).resolve().parent))
+        update_readme(args.readme, render_readme_section(results, image_dir=image_dir.as_posix()))
     if args.json:
         sys.stdout.write(json.dumps(summary_json(results), indent=2) + "\n")
     else:

@@ -1,0 +1,424 @@
+"""Exact sensitivity ``d u* / d S_hat`` of the MPC plan by implicit differentiation.
+
+Near a plan whose active set is stable, the optimal plan is the solution of the
+equality-constrained QP on that active set: inputs at a bound (or, in the energy
+budget, at zero) are fixed, active state bounds ``x_t[i] = bound`` and the
+active budget ``sum g_t' u_t = E`` (``g`` the sign pattern of the free entries)
+are equalities. That solution is affine in the forecast, and its derivative is
+found by differentiating the KKT system: one Riccati solve per forecast entry
+(the forecast enters only through ``c_t = C S_t``), plus a Schur complement for
+the coupling rows. Fixed entries have zero derivative.
+
+Conventions for the active set (see `identify_active_set`): a bound is active
+when its multiplier is strictly positive (above ``1e-7`` of the problem's
+gradient scale); weakly active bounds (zero multiplier) count as inactive, so
+the result is the one-sided derivative in which they stay slack. Where the
+active constraints are linearly dependent (the Schur complement is singular)
+a dense least-squares solve of the same KKT system on the lifted matrices is
+used instead.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.linalg
+from numba import njit
+
+from battery_adv_env.control._reference import Bounds
+from battery_adv_env.control._riccati_ipm import _chol, _chol_solve, riccati_factor, riccati_solve
+from battery_adv_env.control.base import Plan
+from battery_adv_env.system import InputDrivenSystem
+
+__all__ = ["ActiveSet", "active_set_jacobian", "dense_jacobian", "identify_active_set"]
+
+#: Multiplier threshold (relative to the gradient scale) for a strongly active bound.
+ACTIVE_TOL = 1e-7
+
+
+class ActiveSet:
+    """An active set in the layout of the kernels.
+
+    Attributes:
+        ucode: shape ``(T, m)``, 0 free, 1 at the lower bound, 2 at the upper
+            bound, 3 fixed at zero (energy budget), 4 fixed (``u_min == u_max``).
+        gsign: shape ``(T, m)``, the sign of each free entry in the energy row.
+        energy_row: whether the energy budget is an active equality.
+        row_idx: flat indices into the ``(T + 1, n)`` states of active state bounds.
+    """
+
+    def __init__(self, ucode, gsign, energy_row, row_idx) -> None:
+        self.ucode = ucode
+        self.gsign = gsign
+        self.energy_row = bool(energy_row)
+        self.row_idx = row_idx
+
+
+def identify_active_set(plan: Plan, bounds: Bounds, system: InputDrivenSystem) -> ActiveSet:
+    """Read the strongly active set off a plan (see the module docstring).
+
+    A plan without multipliers (the infeasible fallback) fixes the inputs that sit
+    on a bound and uses no coupling rows.
+    """
+    T, m = plan.u.shape
+    n = plan.x.shape[1]
+    mult = plan.info.get("multipliers")
+    E = np.inf if bounds.energy is None else float(bounds.energy)
+    if mult is None:
+        zu, zx = np.zeros((T, m)), np.zeros((T, n))
+        args = (zu, zu, zx, zx, zx, 0.0, zu, False)
+    else:
+        args = (
+            mult["u_lower"], mult["u_upper"], mult["x_lower"], mult["x_upper"], mult["costate"],
+            float(mult["energy"]), mult["energy_subgradient"], True,
+        )  # fmt: skip
+    ucode, gsign, energy_row, rows = _identify(
+        plan.u, plan.x, bounds.u_lo, bounds.u_hi, E, system.Q, system.R, *args, ACTIVE_TOL
+    )
+    return ActiveSet(ucode, gsign, energy_row, rows)
+
+
+@njit(cache=True, error_model="numpy")
+def _identify(u, x, lo, hi, E, Q, R, zul, zuu, zxl, zxu, lam, nuE, g, has_mult, tol_rel):
+    T, m = u.shape
+    n = x.shape[1]
+    xs = 1.0
+    for t in range(T):
+        for i in range(m):
+            xs = max(xs, abs(u[t, i]))
+            if math.isfinite(lo[t, i]):
+                xs = max(xs, abs(lo[t, i]))
+            if math.isfinite(hi[t, i]):
+                xs = max(xs, abs(hi[t, i]))
+    for t in range(T + 1):
+        for i in range(n):
+            xs = max(xs, abs(x[t, i]))
+    ucode = np.zeros((T, m), dtype=np.int64)
+    gsign = np.empty((T, m))
+    for t in range(T):
+        for i in range(m):
+            gsign[t, i] = 1.0 if u[t, i] >= 0.0 else -1.0
+            if math.isfinite(lo[t, i]) and lo[t, i] == hi[t, i]:
+                ucode[t, i] = 4
+    if not has_mult:
+        near = 1e-9 * xs
+        for t in range(T):
+            for i in range(m):
+                if ucode[t, i] == 0 and abs(u[t, i] - lo[t, i]) <= near:
+                    ucode[t, i] = 1
+                elif ucode[t, i] == 0 and abs(u[t, i] - hi[t, i]) <= near:
+                    ucode[t, i] = 2
+        return ucode, gsign, False, np.zeros(0, dtype=np.int64)
+    gs = max(1.0, abs(nuE))
+    for t in range(T):
+        for i in range(m):
+            acc = 0.0
+            for j in range(m):
+                acc += 2.0 * R[i, j] * u[t, j]
+            gs = max(gs, abs(acc), abs(zul[t, i]), abs(zuu[t, i]))
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += 2.0 * Q[i, j] * x[t + 1, j]
+            gs = max(gs, abs(acc), abs(lam[t, i]), abs(zxl[t, i]), abs(zxu[t, i]))
+    tol = tol_rel * gs
+    energy_row = math.isfinite(E) and nuE > tol
+    for t in range(T):
+        for i in range(m):
+            if ucode[t, i] != 0:
+                continue
+            if zul[t, i] > tol:
+                ucode[t, i] = 1
+            elif zuu[t, i] > tol:
+                ucode[t, i] = 2
+            elif energy_row and abs(u[t, i]) <= 1e-9 * xs:
+                if abs(g[t, i]) < 1.0 - 1e-9:
+                    ucode[t, i] = 3
+                else:
+                    gsign[t, i] = 1.0 if g[t, i] >= 0.0 else -1.0
+    nrow = 0
+    for t in range(T):
+        for i in range(n):
+            if zxl[t, i] > tol or zxu[t, i] > tol:
+                nrow += 1
+    rows = np.empty(nrow, dtype=np.int64)
+    r = 0
+    for t in range(T):
+        for i in range(n):
+            if zxl[t, i] > tol or zxu[t, i] > tol:
+                rows[r] = (t + 1) * n + i
+                r += 1
+    return ucode, gsign, energy_row, rows
+
+
+@njit(cache=True, error_model="numpy")
+def active_set_jacobian(A, B, C, Q2, R2, ucode, gsign, energy_row, row_idx):
+    """Return ``(ok, J)``: ``J = d u / d S`` (shape ``(T m, T p)``) on the given active set.
+
+    ``ok`` is False when a factorisation fails (linearly dependent active rows).
+    """
+    T, m = ucode.shape
+    n = A.shape[0]
+    p = C.shape[1]
+    J = np.zeros((T * m, T * p))
+    fixed = ucode != 0
+    P = np.empty((T + 1, n, n))
+    Huu = np.empty((T, m, m))
+    Lc = np.empty((T, m, m))
+    Kg = np.empty((T, m, n))
+    Acl = np.empty((T, n, n))
+    pv = np.empty((T + 1, n))
+    kv = np.empty((T, m))
+    wx = np.zeros((T + 1, n))
+    wu = np.zeros((T, m))
+    if not riccati_factor(A, B, Q2, R2, wx, wu, fixed, P, Huu, Lc, Kg, Acl):
+        return False, J
+    zu = np.zeros((T, m))
+    np.zeros((T + 1, n))
+    ze = np.zeros((T, n))
+    z0 = np.zeros(n)
+    has_E = False
+    if energy_row:
+        for t in range(T):
+            for i in range(m):
+                if not fixed[t, i]:
+                    has_E = True
+    off = 1 if has_E else 0
+    nrow = row_idx.shape[0] + off
+    Uj = np.zeros((nrow, T, m))
+    Xj = np.zeros((nrow, T + 1, n))
+    Lj = np.zeros((nrow, T + 1, n))
+    qx = np.zeros((T + 1, n))
+    qu = np.zeros((T, m))
+    qxf = qx.reshape(-1)
+    for r in range(nrow):
+        if has_E and r == 0:
+            for t in range(T):
+                for i in range(m):
+                    qu[t, i] = 0.0 if fixed[t, i] else gsign[t, i]
+        else:
+            qu[:, :] = 0.0
+            qxf[row_idx[r - off]] = 1.0
+        riccati_solve(A, B, R2, wu, fixed, zu, P, Huu, Lc, Kg, Acl, qx, qu, ze, z0, pv, kv,
+                      Xj[r], Uj[r], Lj[r])  # fmt: skip
+        if not (has_E and r == 0):
+            qxf[row_idx[r - off]] = 0.0
+    Sc = np.empty((nrow, nrow))
+    for r in range(nrow):
+        for q in range(nrow):
+            Sc[r, q] = -_row_dot(r, has_E, row_idx, off, fixed, gsign, Uj[q], Xj[q])
+    for r in range(nrow):
+        for q in range(r):
+            avg = 0.5 * (Sc[r, q] + Sc[q, r])
+            Sc[r, q] = avg
+            Sc[q, r] = avg
+    if nrow > 0 and not _chol(Sc, nrow):
+        return False, J
+    Jx = np.zeros(((T + 1) * n, T * p)) if row_idx.shape[0] > 0 else np.zeros((0, T * p))
+    _batched(A, B, C, R2, fixed, P, Lc, Kg, Acl, J, Jx)
+    if nrow > 0:
+        # J += U dnu with Sc dnu = D J, for all columns at once (row-wise, contiguous)
+        Tp = T * p
+        DJ = np.zeros((nrow, Tp))
+        for r in range(nrow):
+            if has_E and r == 0:
+                for t in range(T):
+                    for i in range(m):
+                        if not fixed[t, i]:
+                            _axpy(DJ, 0, gsign[t, i], J, t * m + i, 0, Tp)
+            else:
+                ri = row_idx[r - off]
+                for cc in range(Tp):
+                    DJ[r, cc] = Jx[ri, cc]
+        vec = np.empty(nrow)
+        for cc in range(Tp):
+            for r in range(nrow):
+                vec[r] = DJ[r, cc]
+            _chol_solve(Sc, vec, nrow)
+            for r in range(nrow):
+                DJ[r, cc] = vec[r]
+        for t in range(T):
+            for i in range(m):
+                for r in range(nrow):
+                    _axpy(J, t * m + i, Uj[r, t, i], DJ, r, 0, Tp)
+    return True, J
+
+
+@njit(cache=True, error_model="numpy")
+def _axpy(Y, iy, a, X, ix, c0, c1):
+    """``Y[iy, c0:c1] += a * X[ix, c0:c1]`` (the innermost, vectorisable loop)."""
+    for cc in range(c0, c1):
+        Y[iy, cc] += a * X[ix, cc]
+
+
+@njit(cache=True, error_model="numpy")
+def _batched(A, B, C, R2, fixed, P, Lc, Kg, Acl, J, Jx):
+    """Fill ``J`` with ``d u / d S`` of the LQ problem with inputs ``fixed`` held at zero.
+
+    ``Jx``, if it has rows, gets ``d x / d S`` for the ``(T+1) n`` stacked states.
+
+    All ``T p`` right-hand sides (a unit forecast entry enters the dynamics as
+    ``C[:, j]`` at one stage) are propagated together: backward through the
+    Riccati back-substitution (only columns at or after the stage are nonzero),
+    then forward through the closed loop.
+    """
+    T, m = fixed.shape
+    n = A.shape[0]
+    p = C.shape[1]
+    Tp = T * p
+    pn = np.zeros((n, Tp))
+    W = np.zeros((n, Tp))
+    Y = np.zeros((n, Tp))
+    Z = np.zeros((m, Tp))
+    kmat = np.zeros((T * m, Tp))
+    col = np.empty(m)
+    Hinv = np.empty((m, m))
+    HB = np.empty((m, n))
+    PC = np.empty((n, p))
+    for t in range(T - 1, -1, -1):
+        c0 = t * p
+        # W = p_{t+1} + P_{t+1} E_t  (E_t = C in the columns of stage t)
+        for i in range(n):
+            for j in range(p):
+                acc = 0.0
+                for k in range(n):
+                    acc += P[t + 1, i, k] * C[k, j]
+                PC[i, j] = acc
+        for i in range(n):
+            for cc in range(c0, Tp):
+                W[i, cc] = pn[i, cc]
+            for j in range(p):
+                W[i, c0 + j] += PC[i, j]
+        # k_t = -Huu^{-1} B' W on the free entries (Hinv: masked inverse of this stage)
+        for j in range(m):
+            for i in range(m):
+                col[i] = 1.0 if i == j else 0.0
+            _chol_solve(Lc[t], col, m)
+            for i in range(m):
+                Hinv[i, j] = 0.0 if (fixed[t, i] or fixed[t, j]) else col[i]
+        for i in range(m):
+            for k in range(n):
+                acc = 0.0
+                for j in range(m):
+                    acc -= Hinv[i, j] * B[k, j]
+                HB[i, k] = acc
+        for i in range(m):
+            r = t * m + i
+            for cc in range(c0, Tp):
+                kmat[r, cc] = 0.0
+            for k in range(n):
+                _axpy(kmat, r, HB[i, k], W, k, c0, Tp)
+        if t == 0:
+            break
+        # p_t = K' Hu k + Acl' (P (B k + E_t) + p_{t+1})   (Joseph form, zero costs)
+        for i in range(n):
+            for cc in range(c0, Tp):
+                W[i, cc] = 0.0
+            for k in range(m):
+                _axpy(W, i, B[i, k], kmat, t * m + k, c0, Tp)
+            for j in range(p):
+                W[i, c0 + j] += C[i, j]
+        for i in range(n):
+            for cc in range(c0, Tp):
+                Y[i, cc] = pn[i, cc]
+            for k in range(n):
+                _axpy(Y, i, P[t + 1, i, k], W, k, c0, Tp)
+        for i in range(m):
+            for cc in range(c0, Tp):
+                Z[i, cc] = 0.0
+            for k in range(m):
+                _axpy(Z, i, R2[i, k], kmat, t * m + k, c0, Tp)
+        for i in range(n):
+            for cc in range(c0, Tp):
+                pn[i, cc] = 0.0
+            for k in range(m):
+                _axpy(pn, i, Kg[t, k, i], Z, k, c0, Tp)
+            for k in range(n):
+                _axpy(pn, i, Acl[t, k, i], Y, k, c0, Tp)
+    # forward: x_0 = 0, u_t = K x_t + k_t, x_{t+1} = A x_t + B u_t + E_t
+    X = np.zeros((n, Tp))
+    Xn = np.zeros((n, Tp))
+    for t in range(T):
+        for i in range(m):
+            r = t * m + i
+            for cc in range(Tp):
+                J[r, cc] = kmat[r, cc]
+            for k in range(n):
+                _axpy(J, r, Kg[t, i, k], X, k, 0, Tp)
+        for i in range(n):
+            for cc in range(Tp):
+                Xn[i, cc] = 0.0
+            for k in range(n):
+                _axpy(Xn, i, A[i, k], X, k, 0, Tp)
+            for k in range(m):
+                _axpy(Xn, i, B[i, k], J, t * m + k, 0, Tp)
+            for j in range(p):
+                Xn[i, t * p + j] += C[i, j]
+        for i in range(n):
+            for cc in range(Tp):
+                X[i, cc] = Xn[i, cc]
+            if Jx.shape[0] > 0:
+                r = (t + 1) * n + i
+                for cc in range(Tp):
+                    Jx[r, cc] = Xn[i, cc]
+
+
+@njit(cache=True, error_model="numpy")
+def _row_dot(r, has_E, row_idx, off, fixed, gsign, u, x):
+    """``D_r v`` for coupling row ``r`` (the energy row first, then state rows)."""
+    if has_E and r == 0:
+        acc = 0.0
+        T, m = u.shape
+        for t in range(T):
+            for i in range(m):
+                if not fixed[t, i]:
+                    acc += gsign[t, i] * u[t, i]
+        return acc
+    return x.reshape(-1)[row_idx[r - off]]
+
+
+def dense_jacobian(system: InputDrivenSystem, horizon: int, active: ActiveSet) -> np.ndarray:
+    """The same jacobian from the condensed matrices by least squares.
+
+    Used when the active rows are linearly dependent; ``O((T m)^3)``. The condensed
+    matrices are built here (no Cholesky of ``K``, which fails for long open-loop
+    unstable horizons) and the KKT system is solved by SVD-based least squares.
+    """
+    T, n, m, p = horizon, system.n, system.m, system.p
+    A, B, C = system.A, system.B, system.C
+    M = np.zeros((T * n, T * m))
+    N = np.zeros((T * n, T * p))
+    AB, AC = B.copy(), C.copy()
+    for lag in range(T):
+        for t in range(lag, T):
+            j = t - lag
+            M[t * n : (t + 1) * n, j * m : (j + 1) * m] = AB
+            N[t * n : (t + 1) * n, j * p : (j + 1) * p] = AC
+        AB, AC = A @ AB, A @ AC
+    Qbar = np.kron(np.eye(T), system.Q)
+    K = np.kron(np.eye(T), system.R) + M.T @ Qbar @ M
+    L = M.T @ Qbar @ N
+    free = (active.ucode.reshape(-1) == 0).nonzero()[0]
+    J = np.zeros((T * m, T * p))
+    if free.size == 0:
+        return J
+    rows_u, rows_s = [], []
+    if active.energy_row:
+        rows_u.append(active.gsign.reshape(-1)[free])
+        rows_s.append(np.zeros(T * p))
+    for flat in active.row_idx:
+        k = int(flat) - n  # index into x_1 .. x_T stacked
+        rows_u.append(M[k, free])
+        rows_s.append(N[k])
+    K_ff = 2.0 * K[np.ix_(free, free)]
+    L_f = 2.0 * L[free]
+    if rows_u:
+        D = np.vstack(rows_u)
+        Ds = np.vstack(rows_s)
+        kkt = np.block([[K_ff, D.T], [D, np.zeros((D.shape[0], D.shape[0]))]])
+        rhs = np.vstack([-L_f, -Ds])
+    else:
+        kkt, rhs = K_ff, -L_f
+    J[free] = scipy.linalg.lstsq(kkt, rhs)[0][: free.size]
+    return J

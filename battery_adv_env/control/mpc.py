@@ -1,0 +1,457 @@
+"""`MPCController`: the constrained input-driven MPC of Eq. (10), solved fast and exactly.
+
+The problem, on the forecast ``S_hat`` (shape ``(T, p)``) from ``x0``::
+
+    min  J = sum_{t=0..T} x_t' Q x_t + sum_{t=0..T-1} u_t' R u_t
+    s.t. x_{t+1} = A x_t + B u_t + C S_hat_t,      x_0 = x0
+         u_min <= u_t <= u_max                     (optional, per entry, may be +-inf)
+         x_min <= x_t <= x_max,  t = 1..T          (optional)
+         sum_t ||u_t||_1 <= energy_budget          (optional)
+
+``method="fast"`` (default) solves the sparse stage-wise problem with a numba
+Riccati interior point method followed by an exact active-set polish
+(`battery_adv_env.control._riccati_ipm`); ``method="reference"`` solves the same
+problem with cvxpy + Clarabel (compiled once, DPP). Both report the multipliers
+in the conventions of `battery_adv_env.control._reference`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from battery_adv_env._validation import check_nonnegative
+from battery_adv_env.control import _riccati_ipm as ipm
+from battery_adv_env.control._reference import Bounds, ReferenceProblem
+from battery_adv_env.control._sensitivity import (
+    active_set_jacobian,
+    dense_jacobian,
+    identify_active_set,
+)
+from battery_adv_env.control.base import Controller, Plan
+from battery_adv_env.system import InputDrivenSystem
+
+__all__ = ["MPCController", "warm_up"]
+
+_METHODS = ("fast", "reference")
+#: KKT residual below which a Clarabel solution (reported optimal by Clarabel) is "optimal".
+REFERENCE_KKT_TOL = 1e-6
+
+
+def warm_up() -> float:
+    """Compile (or load from numba's on-disk cache) every MPC kernel; return the seconds taken.
+
+    The first call in a fresh environment compiles for about a minute (more on a
+    loaded machine); later processes load the cache in well under a second. Call
+    it before timing or testing.
+
+    Example:
+        >>> seconds = warm_up()
+        >>> seconds >= 0.0
+        True
+    """
+    import time
+
+    start = time.perf_counter()
+    S = np.linspace(0.0, 2.0, 4)
+    for system, x0 in (
+        (InputDrivenSystem.paper(), 0.5),
+        (
+            InputDrivenSystem(0.9 * np.eye(2), np.eye(2), np.ones((2, 1)), np.eye(2), np.eye(2)),
+            [0.5, 0.0],
+        ),
+    ):
+        kw = {"u_min": -1.0, "u_max": 1.0, "x_min": -5.0, "x_max": 5.0, "energy_budget": 3.0}
+        MPCController(system, 4, **kw).jacobian_with_plan(x0, S)
+        MPCController(system, 4).plan(x0, S)
+    return time.perf_counter() - start
+
+
+def _echo(value: Any) -> str:
+    text = np.array2string(np.asarray(value), threshold=6, edgeitems=2)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _bound_array(value: Any, name: str, T: int, dim: int, lower: bool) -> np.ndarray:
+    """Return a bound as a new ``(T, dim)`` array (``None`` -> +-inf)."""
+    if value is None:
+        return np.full((T, dim), -np.inf if lower else np.inf)
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"`{name}` must be numeric, got {_echo(value)}") from exc
+    if np.isnan(arr).any():
+        raise ValueError(f"`{name}` must not contain NaN, got {_echo(arr)}")
+    bad = np.inf if lower else -np.inf
+    if (arr == bad).any():
+        raise ValueError(
+            f"`{name}` must not contain {'+' if lower else '-'}inf "
+            f"(use {'-' if lower else '+'}inf or None for no bound), got {_echo(arr)}"
+        )
+    if arr.ndim == 0 or arr.shape == (dim,):
+        return np.ascontiguousarray(np.broadcast_to(arr, (T, dim)), dtype=float).copy()
+    if arr.shape == (T, dim):
+        return np.ascontiguousarray(arr, dtype=float)
+    if dim == 1 and arr.shape == (T,):
+        return arr.reshape(T, 1).copy()
+    raise ValueError(f"`{name}` must have shape ({dim},) or ({T}, {dim}), got shape {arr.shape}")
+
+
+def _check_order(lo: np.ndarray, hi: np.ndarray, lo_name: str, hi_name: str) -> None:
+    bad = np.argwhere(lo > hi)
+    if bad.size:
+        t, i = (int(v) for v in bad[0])
+        raise ValueError(
+            f"`{lo_name}` must be <= `{hi_name}` elementwise, got {lo_name}={lo[t, i]!r} > "
+            f"{hi_name}={hi[t, i]!r} at step {t}, entry {i}"
+        )
+
+
+class MPCController(Controller):
+    """Constrained input-driven MPC (Eq. 10 of the paper), exact and fast.
+
+    Args:
+        system: the plant model.
+        horizon: the planning horizon ``T``.
+        u_min: lower input bound, shape ``(m,)`` or ``(T, m)`` (a scalar is
+            broadcast); entries may be ``-inf``. ``None``: no bound.
+        u_max: upper input bound, same shapes; entries may be ``+inf``.
+        x_min: lower bound on the predicted states ``x_1 .. x_T``, shape ``(n,)``
+            or ``(T, n)``; entries may be ``-inf``.
+        x_max: upper state bound, same shapes; entries may be ``+inf``.
+        energy_budget: the budget ``E >= 0`` on ``sum_t ||u_t||_1`` (finite), or
+            ``None``.
+        replan: see `Controller`.
+        method: "fast" (numba Riccati interior point + exact polish) or
+            "reference" (cvxpy + Clarabel, compiled once).
+
+    Raises:
+        TypeError: if a bound is not numeric, ``energy_budget`` is not a real
+            number or ``method`` is not a string.
+        ValueError: on a wrong bound shape, a NaN, a lower bound above its upper
+            bound, a negative or infinite ``energy_budget`` or an unknown ``method``.
+
+    `plan` never raises on a valid input and never prints. Its status is
+    "optimal" (fast solver: KKT residual <= 1e-8; Clarabel: optimal with KKT
+    residual <= 1e-6), "inaccurate" (only a less accurate solution was found)
+    or "infeasible". The KKT residual (``info["kkt_residual"]``) is the largest
+    of: the stationarity residual over ``max(1, largest term of the stationarity
+    equations)``, the primal violation over ``max(1, largest |u|, |x| or bound)``,
+    the complementarity products over the product of both scales, negative
+    multipliers, and ``|g| - 1`` for the budget's subgradient.
+    An infeasible problem (state bounds a forecast makes unreachable, or an
+    input box whose least energy exceeds the budget) gets the least-violation
+    plan: phase 1 minimises the total violation of the state bounds and the
+    energy budget subject to the input box (the box is never violated), phase 2
+    the cost ``J`` among plans of that least violation (cvxpy + Clarabel;
+    closed form when only the energy budget is at fault). When the fast solver
+    does not converge, the reference solver decides.
+
+    ``info`` keys: "solver" ("riccati-ipm", "clarabel", "clarabel (fast solver
+    did not converge)", "least-violation (...)"), "iterations", "kkt_residual"
+    (NaN for an infeasible plan), "violation" (total violation of the state
+    bounds and energy budget by the plan), "polished" (the fast solver's exact
+    active-set step succeeded), "note" (infeasible plans only) and
+    "multipliers" (``None`` for an infeasible plan), a dict with "u_lower",
+    "u_upper", "energy_subgradient" (shape ``(T, m)``), "x_lower", "x_upper",
+    "costate" (shape ``(T, n)``, for ``x_1 .. x_T``) and "energy" (float), such
+    that ``2 R u_t + B' lam_{t+1} - z_ul_t + z_uu_t + nu_E g_t = 0`` and
+    ``2 Q x_t + A' lam_{t+1} - lam_t - z_xl_t + z_xu_t = 0`` (``lam_{T+1} = 0``).
+
+    Example:
+        >>> import numpy as np
+        >>> from battery_adv_env import InputDrivenSystem
+        >>> from battery_adv_env.control import MPCController
+        >>> system = InputDrivenSystem.paper()
+        >>> ctrl = MPCController(system, 24, u_min=10.0, u_max=30.0, energy_budget=400.0)
+        >>> S = 17.0 + 6.0 * np.sin(np.arange(24) / 4.0)
+        >>> plan = ctrl.plan(1.0, S)
+        >>> plan.status, bool(plan.info["kkt_residual"] < 1e-8)
+        ('optimal', True)
+        >>> bool(abs(plan.u).sum() <= 400.0 + 1e-9), bool(plan.u.min() >= 10.0 - 1e-12)
+        (True, True)
+    """
+
+    def __init__(
+        self,
+        system: InputDrivenSystem,
+        horizon: int,
+        *,
+        u_min: Any = None,
+        u_max: Any = None,
+        x_min: Any = None,
+        x_max: Any = None,
+        energy_budget: Any = None,
+        replan: bool = True,
+        method: str = "fast",
+    ) -> None:
+        super().__init__(system, horizon, replan=replan)
+        if not isinstance(method, str):
+            raise TypeError(f"`method` must be a string, got {method!r}")
+        if method not in _METHODS:
+            raise ValueError(f"`method` must be one of {_METHODS}, got {method!r}")
+        T, n, m = self.horizon, system.n, system.m
+        u_lo = _bound_array(u_min, "u_min", T, m, lower=True)
+        u_hi = _bound_array(u_max, "u_max", T, m, lower=False)
+        _check_order(u_lo, u_hi, "u_min", "u_max")
+        x_lo = _bound_array(x_min, "x_min", T, n, lower=True)
+        x_hi = _bound_array(x_max, "x_max", T, n, lower=False)
+        _check_order(x_lo, x_hi, "x_min", "x_max")
+        energy = (
+            None if energy_budget is None else check_nonnegative(energy_budget, "energy_budget")
+        )
+        self.method = method
+        self.bounds = Bounds(u_lo, u_hi, x_lo, x_hi, energy)
+        for arr in (u_lo, u_hi, x_lo, x_hi):
+            arr.setflags(write=False)
+        self._energy_infeasible = energy is not None and self.bounds.min_energy > energy
+        self._ref: ReferenceProblem | None = None
+        self._setup_fast()
+
+    # -- set-up -----------------------------------------------------------------------
+    def _setup_fast(self) -> None:
+        sysm, b, T = self.system, self.bounds, self.horizon
+        n, m = sysm.n, sysm.m
+        # private writable copies: numba dispatches faster on writable arrays
+        self._A = np.array(sysm.A, dtype=float)
+        self._B = np.array(sysm.B, dtype=float)
+        self._C = np.array(sysm.C, dtype=float)
+        self._Q2 = np.ascontiguousarray(2.0 * sysm.Q)
+        self._R2 = np.ascontiguousarray(2.0 * sysm.R)
+        fixed = np.isfinite(b.u_lo) & (b.u_lo == b.u_hi)
+        self._fixed = fixed
+        self._ufixv = np.where(fixed, b.u_lo, 0.0)
+        self._ulo = np.array(b.u_lo)
+        self._uhi = np.array(b.u_hi)
+        self._xlo = np.vstack([np.full((1, n), -np.inf), b.x_lo])
+        self._xhi = np.vstack([np.full((1, n), np.inf), b.x_hi])
+        self._E = np.inf if b.energy is None else float(b.energy)
+        esg = np.where(b.u_lo >= 0.0, 1.0, np.where(b.u_hi <= 0.0, -1.0, 0.0))
+        esg[fixed] = np.where(b.u_lo[fixed] >= 0.0, 1.0, -1.0)
+        self._esg = esg
+        rows: list[tuple[int, int, float, float]] = []  # (kind, flat index, sign, h)
+        for t in range(T):
+            for i in range(m):
+                j = t * m + i
+                if not fixed[t, i]:
+                    if np.isfinite(b.u_lo[t, i]):
+                        rows.append((ipm.KIND_U, j, -1.0, -b.u_lo[t, i]))
+                    if np.isfinite(b.u_hi[t, i]):
+                        rows.append((ipm.KIND_U, j, 1.0, b.u_hi[t, i]))
+                    if b.energy is not None and esg[t, i] == 0.0:
+                        rows += [(ipm.KIND_EPI, j, 1.0, 0.0), (ipm.KIND_EPI, j, -1.0, 0.0)]
+            for i in range(n):
+                j = (t + 1) * n + i
+                if np.isfinite(b.x_lo[t, i]):
+                    rows.append((ipm.KIND_X, j, -1.0, -b.x_lo[t, i]))
+                if np.isfinite(b.x_hi[t, i]):
+                    rows.append((ipm.KIND_X, j, 1.0, b.x_hi[t, i]))
+        kind, idx, sgn, h = zip(*rows, strict=True) if rows else ((), (), (), ())
+        self._kind = np.asarray(kind, dtype=np.int64)
+        self._idx = np.asarray(idx, dtype=np.int64)
+        self._sgn = np.asarray(sgn, dtype=float)
+        self._h = np.asarray(h, dtype=float)
+        self._no_rows = np.zeros(0, dtype=np.int64)
+        self._trace = np.zeros((0, 6))
+        self._opts = ipm.default_options()
+
+    def _reference(self) -> ReferenceProblem:
+        if self._ref is None:
+            self._ref = ReferenceProblem(self.system, self.horizon, self.bounds)
+        return self._ref
+
+    # -- planning ------------------------------------------------------------------------
+    def plan(self, x0: Any, forecast: Any) -> Plan:
+        """Plan ``horizon`` steps from ``x0`` (shape ``(n,)``) on ``forecast`` (shape ``(T, p)``).
+
+        Returns:
+            A `Plan`; see the class docstring for statuses and ``info``.
+
+        Raises:
+            ValueError: if ``x0`` or ``forecast`` has a wrong shape or a non-finite entry.
+        """
+        if self.method == "fast" and not self._energy_infeasible:
+            fast = self._fast_inputs(x0, forecast)
+            if fast is not None:
+                out = self._run_kernel(*fast)
+                if out[0] == ipm.CODE_OPTIMAL:
+                    return self._plan_from_kernel(out, "optimal")
+                if out[0] != ipm.CODE_BAD_INPUT:
+                    return self._plan_reference(fast[0], fast[1], fallback_from=out)
+        x0, S = self._check_inputs(x0, forecast)
+        if self._energy_infeasible:
+            return self._least_violation(x0, S, "energy budget below the box's least energy")
+        if self.method == "fast":
+            return self._plan_fast(x0, S)
+        return self._plan_reference(x0, S, fallback_from=None)
+
+    def _fast_inputs(self, x0: Any, forecast: Any) -> tuple[np.ndarray, np.ndarray] | None:
+        """Cheap path for well-formed float inputs (finiteness is checked by the kernel).
+
+        Returns copies, or ``None`` when the input needs the full validation of
+        `Controller._check_inputs`.
+        """
+        n, p, T = self.system.n, self.system.p, self.horizon
+        if isinstance(x0, float) and n == 1:
+            x0v = np.full(1, x0)
+        elif isinstance(x0, np.ndarray) and x0.dtype == np.float64 and x0.size == n:
+            x0v = x0.reshape(n).copy()
+        else:
+            return None
+        if not (isinstance(forecast, np.ndarray) and forecast.dtype == np.float64):
+            return None
+        if forecast.shape == (T, p) or (p == 1 and forecast.shape == (T,)):
+            # fresh C-ordered writable copies: one kernel signature, inputs never aliased
+            return x0v, forecast.reshape(T, p).copy()
+        return None
+
+    def _run_kernel(self, x0: np.ndarray, S: np.ndarray, max_iter: int = 60, trace=None) -> tuple:
+        if trace is None:
+            trace = self._trace
+        return ipm.solve_mpc(
+            self._A, self._B, self._C, self._Q2, self._R2, self._ulo, self._uhi, self._xlo,
+            self._xhi, self._E, x0, S, self._kind, self._idx, self._sgn, self._h, self._esg,
+            self._fixed, self._ufixv, 1e-10, max_iter, True, trace, self._opts,
+        )  # fmt: skip
+
+    def _plan_fast(self, x0: np.ndarray, S: np.ndarray) -> Plan:
+        out = self._run_kernel(x0, S)
+        code = out[0]
+        if code == ipm.CODE_OPTIMAL:
+            return self._plan_from_kernel(out, "optimal")
+        return self._plan_reference(x0, S, fallback_from=out)
+
+    def _plan_from_kernel(self, out: tuple, status: str, solver: str = "riccati-ipm") -> Plan:
+        (_, iters, u, x, lam, zul, zuu, zxl, zxu, nuE, g, kkt, polished, _mu, obj, viol) = out
+        info = {
+            "solver": solver,
+            "iterations": int(iters),
+            "kkt_residual": float(kkt),
+            "violation": float(viol),
+            "polished": bool(polished),
+            "multipliers": {
+                "u_lower": zul,
+                "u_upper": zuu,
+                "x_lower": zxl[1:],
+                "x_upper": zxu[1:],
+                "costate": lam[1:],
+                "energy": float(nuE),
+                "energy_subgradient": g,
+            },
+        }
+        return Plan(u=u, x=x, status=status, objective=float(obj), info=info)
+
+    def _plan_reference(self, x0: np.ndarray, S: np.ndarray, fallback_from: tuple | None) -> Plan:
+        sol = self._reference().solve(x0, S)
+        solver = "clarabel" if fallback_from is None else "clarabel (fast solver did not converge)"
+        if sol.status in ("optimal", "inaccurate"):
+            return self._plan_from_multipliers(x0, S, sol.u, sol.multipliers, sol, solver)
+        if sol.status == "infeasible":
+            return self._least_violation(x0, S, "the reference solver found the problem infeasible")
+        # the reference failed too: keep the fast solver's point if it has one
+        if fallback_from is not None and fallback_from[0] == ipm.CODE_INACCURATE:
+            return self._plan_from_kernel(fallback_from, "inaccurate", "riccati-ipm (inaccurate)")
+        return self._last_resort(x0, S, f"reference solver: {sol.solver_status}")
+
+    def _plan_from_multipliers(self, x0, S, u, mult, sol, solver) -> Plan:
+        T, n = self.horizon, self.system.n
+        pad = np.zeros((1, n))
+        x = np.empty((T + 1, n))
+        c = np.ascontiguousarray(S @ self._C.T)
+        kkt = ipm.kkt_measure(
+            self._A, self._B, self._Q2, self._R2, c, x0, self._ulo, self._uhi, self._xlo,
+            self._xhi, self._E, u, np.vstack([pad, mult["costate"]]), mult["u_lower"],
+            mult["u_upper"], np.vstack([pad, mult["x_lower"]]), np.vstack([pad, mult["x_upper"]]),
+            float(mult["energy"]), mult["energy_subgradient"], x,
+        )  # fmt: skip
+        obj, viol = ipm.objective_violation(self._Q2, self._R2, self._xlo, self._xhi, self._E, u, x)
+        status = "optimal" if sol.status == "optimal" and kkt <= REFERENCE_KKT_TOL else "inaccurate"
+        info = {
+            "solver": solver,
+            "iterations": int(sol.iterations),
+            "kkt_residual": float(kkt),
+            "violation": float(viol),
+            "polished": False,
+            "multipliers": mult,
+        }
+        return Plan(u=u, x=x, status=status, objective=float(obj), info=info)
+
+    def _finish_fallback(self, x0, S, u, solver: str, note: str) -> Plan:
+        b = self.bounds
+        u = np.clip(u, b.u_lo, b.u_hi)
+        x = self.system.rollout(x0, u, S)
+        obj, viol = ipm.objective_violation(self._Q2, self._R2, self._xlo, self._xhi, self._E, u, x)
+        info = {
+            "solver": solver,
+            "iterations": 0,
+            "kkt_residual": float("nan"),
+            "violation": float(viol),
+            "polished": False,
+            "multipliers": None,
+            "note": note,
+        }
+        return Plan(u=u, x=x, status="infeasible", objective=float(obj), info=info)
+
+    def _least_violation(self, x0: np.ndarray, S: np.ndarray, note: str) -> Plan:
+        b = self.bounds
+        if not b.has_state:
+            # only the budget can be violated: the least energy plan is unique
+            u = np.clip(np.zeros_like(b.u_lo), b.u_lo, b.u_hi)
+            return self._finish_fallback(x0, S, u, "least-violation (closed form)", note)
+        u, msg = self._reference().least_violation(x0, S)
+        if u is None:
+            return self._last_resort(x0, S, f"least-violation fallback failed: {msg}")
+        return self._finish_fallback(x0, S, u, "least-violation (clarabel)", note)
+
+    # -- sensitivity -----------------------------------------------------------------------
+    def jacobian(self, x0: Any, forecast: Any) -> np.ndarray:
+        """Return ``d u* / d S_hat``, shape ``(T m, T p)`` (both stacked time-major).
+
+        Exact implicit differentiation of the KKT conditions on the plan's active
+        set (input bounds, state bounds and the energy budget with its sign
+        pattern, zero entries fixed). Bounds whose multiplier is zero count as
+        inactive (one-sided derivative). For an infeasible plan it is the
+        derivative holding the fallback's bound-active inputs fixed, with the
+        violated constraints dropped (exact when that fixes the least-violation face).
+
+        Raises:
+            ValueError: if ``x0`` or ``forecast`` has a wrong shape or a non-finite entry.
+        """
+        return self.jacobian_with_plan(x0, forecast)[1]
+
+    def jacobian_with_plan(self, x0: Any, forecast: Any) -> tuple[Plan, np.ndarray]:
+        """Return ``(plan, d u* / d S_hat)`` from one solve (for gradient attacks).
+
+        Returns:
+            The `Plan` of `plan` and the jacobian of shape ``(T m, T p)``; see `jacobian`.
+
+        Raises:
+            ValueError: if ``x0`` or ``forecast`` has a wrong shape or a non-finite entry.
+        """
+        plan = self.plan(x0, forecast)
+        return plan, self._jacobian_of(plan)
+
+    def _jacobian_of(self, plan: Plan) -> np.ndarray:
+        active = identify_active_set(plan, self.bounds, self.system)
+        ok, jac = active_set_jacobian(
+            self._A, self._B, self._C, self._Q2, self._R2, active.ucode, active.gsign,
+            active.energy_row, active.row_idx,
+        )  # fmt: skip
+        if not ok:
+            jac = dense_jacobian(self.system, self.horizon, active)
+        return jac
+
+    def _last_resort(self, x0: np.ndarray, S: np.ndarray, note: str) -> Plan:
+        """Every solver failed: the unconstrained optimum clipped into the box, "inaccurate"."""
+        T, m = self.horizon, self.system.m
+        out = ipm.solve_mpc(
+            self._A, self._B, self._C, self._Q2, self._R2, self._ulo, self._uhi, self._xlo,
+            self._xhi, np.inf, x0, S, self._no_rows, self._no_rows, self._sgn[:0], self._h[:0],
+            self._esg, self._fixed, self._ufixv, 1e-10, 0, False, self._trace, self._opts,
+        )  # fmt: skip
+        u = out[2] if np.all(np.isfinite(out[2])) else np.zeros((T, m))
+        plan = self._finish_fallback(
+            x0, S, u, "clipped unconstrained plan (all solvers failed)", note
+        )
+        return Plan(plan.u, plan.x, "inaccurate", plan.objective, plan.info)
