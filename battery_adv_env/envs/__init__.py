@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from battery_adv_env.envs.adversary import AdversaryEnv
 from battery_adv_env.envs.battery import BatteryStorageEnv
 from battery_adv_env.envs.forecasters import (
     Forecaster,
@@ -26,6 +27,7 @@ from battery_adv_env.envs.forecasters import (
 
 __all__ = [
     "ENV_IDS",
+    "AdversaryEnv",
     "BatteryStorageEnv",
     "Forecaster",
     "NoisyForecast",
@@ -75,6 +77,10 @@ def register_envs() -> None:
     for env_id, kwargs in _SPECS.items():
         if env_id not in gym.registry:
             gym.register(id=env_id, entry_point=_ENTRY_POINT, kwargs=dict(kwargs))
+
+    from battery_adv_env.envs.adversary import register_adversary_envs
+
+    register_adversary_envs()
 
 
 register_envs()
