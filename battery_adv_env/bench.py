@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import importlib
 import os
+import sys
 import time
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from tqdm.auto import tqdm
 
 __all__ = ["format_rows", "median_ms", "run_benchmarks"]
 
@@ -26,6 +28,7 @@ BENCHMARKS: list[tuple[str, str]] = [
     ("battery_adv_env.bench_attacks", "bench_gradient_attack"),
     ("battery_adv_env.bench_eval", "bench_reproduce"),
     ("battery_adv_env.bench_eval", "bench_sweep"),
+    ("battery_adv_env.bench_agents", "bench_adversary_env"),
 ]
 
 
@@ -42,20 +45,18 @@ def median_ms(fn: Callable[[], Any], repeats: int, warmup: int = 3) -> float:
 
 
 def run_benchmarks(only: str | None = None, repeats: int | None = None) -> list[dict[str, Any]]:
-    """Run every registered benchmark (optionally those whose name contains ``only``)."""
+    """Run every registered benchmark (optionally those whose name contains ``only``).
+
+    Progress goes to stderr, one line per benchmark function.
+    """
     rows: list[dict[str, Any]] = []
-    for module_name, func_name in BENCHMARKS:
-        if only and only not in func_name:
-            continue
-        try:
-            func = getattr(importlib.import_module(module_name), func_name)
-        except (ImportError, AttributeError):
-            continue
+    selected = [(m, f) for m, f in BENCHMARKS if not only or only in f]
+    for module_name, func_name in tqdm(selected, desc="bench", unit="group", file=sys.stderr):
+        func = getattr(importlib.import_module(module_name), func_name)
         rows.extend(func() if repeats is None else func(repeats=repeats))
     for row in rows:
-        row.setdefault(
-            "ratio", row["reference_ms"] / row["ours_ms"] if row.get("ours_ms") else None
-        )
+        ours, ref = row.get("ours_ms"), row.get("reference_ms")
+        row.setdefault("ratio", ref / ours if ours and ref is not None else None)
     return rows
 
 

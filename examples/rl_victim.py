@@ -1,0 +1,55 @@
+"""Train an RL battery controller and measure how the forecast attacks transfer to it.
+
+CleanRL-style: the settings are the fields of `Args`; the work is done by
+`agents.rl_controller` (``train_controller``, ``transfer_table`` via
+``controller_report``), the same code as ``battery-adv train-controller --report``.
+
+    python examples/rl_victim.py --timesteps 250000 --out results/rl_victim
+
+SB3 model files are pickles: pass --model only for a model you trained.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from dataclasses import dataclass
+
+
+@dataclass
+class Args:
+    algo: str = "ppo"
+    """ppo, sac or td3 (PPO trains fastest here)"""
+    timesteps: int = 250_000
+    """environment steps of the controller's training"""
+    seed: int = 0
+    """seed of the algorithm and the envs"""
+    out: str = "results/rl_victim"
+    """report directory (the run goes to OUT/controller)"""
+    model: str | None = None
+    """an already trained controller .zip to load instead of training"""
+
+
+def parse(argv: list[str] | None = None) -> Args:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    for f in dataclasses.fields(Args):
+        kind = int if str(f.type) == "int" else str
+        parser.add_argument("--" + f.name.replace("_", "-"), type=kind, default=f.default)
+    return Args(**vars(parser.parse_args(argv)))
+
+
+def main(args: Args) -> dict:
+    import torch
+
+    torch.set_num_threads(1)
+    from agents.rl_controller import controller_report
+
+    report = controller_report(
+        args.out, model=args.model, timesteps=args.timesteps, algo=args.algo, seed=args.seed
+    )
+    print(report["markdown"])
+    return report
+
+
+if __name__ == "__main__":
+    main(parse())

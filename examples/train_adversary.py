@@ -1,0 +1,85 @@
+"""Train the learned forecast adversary, or regenerate the README's adversary table.
+
+CleanRL-style: the settings are the fields of `Args`; the work is done by
+`agents.train` (``train_adversary`` / ``adversary_report``), the same code as
+``battery-adv train-adversary``.
+
+    python examples/train_adversary.py --timesteps 120000
+    python examples/train_adversary.py --report --out results/adversary
+
+SB3 model files are pickles: load only models you trained.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+from dataclasses import dataclass
+
+
+@dataclass
+class Args:
+    env_id: str = "BatteryAdv/AdversaryARIMA-OneShot-v0"
+    """the adversary id (BatteryAdv/Adversary{ARIMA,PJM}-{OneShot,Sequential}-v0)"""
+    algo: str = "ppo"
+    """ppo, sac or td3"""
+    delta: float | None = None
+    """the budget (default: the id's)"""
+    victim: str | None = None
+    """lqr or mpc (default: the id's)"""
+    target: str | None = None
+    """cost, max_u, min_u or l1_u (default: the id's)"""
+    timesteps: int = 120_000
+    """environment steps"""
+    seed: int = 0
+    """seed of the algorithm and the envs"""
+    out: str = "runs/adversary"
+    """run directory (with --report: the report directory)"""
+    data: str | None = os.environ.get("BATTERY_ADV_DATA")
+    """PJM data directory"""
+    report: bool = False
+    """train every README setting (each with its own steps) and write the table and curves"""
+
+
+def parse(argv: list[str] | None = None) -> Args:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    for f in dataclasses.fields(Args):
+        flag = "--" + f.name.replace("_", "-")
+        if f.type in (bool, "bool"):
+            parser.add_argument(flag, action="store_true")
+        else:
+            kind = {"int": int, "float | None": float}.get(str(f.type), str)
+            parser.add_argument(flag, type=kind, default=f.default)
+    return Args(**vars(parser.parse_args(argv)))
+
+
+def main(args: Args) -> dict:
+    import torch
+
+    torch.set_num_threads(1)
+    from agents.train import adversary_report, train_adversary
+
+    if args.report:
+        report = adversary_report(args.out, data_path=args.data, seed=args.seed, algo=args.algo)
+        print(report["markdown"])
+        return {"rows": report["rows"]}
+    result = train_adversary(
+        args.env_id,
+        algo=args.algo,
+        timesteps=args.timesteps,
+        out=args.out,
+        delta=args.delta,
+        victim=args.victim,
+        target=args.target,
+        seed=args.seed,
+        data_path=args.data,
+    )
+    print(json.dumps(result.metrics, indent=2))
+    print(f"model: {result.model_path}\ncurve: {result.curve_path}")
+    return result.metrics
+
+
+if __name__ == "__main__":
+    main(parse())
