@@ -21,7 +21,6 @@ Model files hold pickles: load only models you trained or trust.
 from __future__ import annotations
 
 import json
-import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -447,7 +446,7 @@ def train_controller(
         ImportError: if the "rl" extra is missing.
     """
     from agents._extras import ALGOS, algo_class, require_rl
-    from agents.train import _callbacks, _set_threads, plot_learning_curve
+    from agents.train import _learn_and_save, _set_threads, plot_learning_curve
     from battery_adv_env._validation import check_positive_int
 
     require_rl()
@@ -455,7 +454,6 @@ def train_controller(
         raise ValueError(f"`algo` must be one of {ALGOS}, got {algo!r}")
     timesteps = check_positive_int(timesteps, "timesteps")
     _set_threads(threads)
-    from stable_baselines3.common.callbacks import EvalCallback
     from stable_baselines3.common.monitor import Monitor
 
     out = Path(out)
@@ -476,27 +474,9 @@ def train_controller(
     model = algo_class(algo)(
         "MlpPolicy", train_env, seed=seed, verbose=0, tensorboard_log=str(out / "tb"), **params
     )
-    freq = (
-        max(1, timesteps // 20) if eval_freq is None else check_positive_int(eval_freq, "eval_freq")
+    seconds, model_path = _learn_and_save(
+        model, eval_env, timesteps, out, eval_freq, n_eval_episodes, progress, algo
     )
-    evaluator = EvalCallback(
-        eval_env,
-        n_eval_episodes=n_eval_episodes,
-        eval_freq=freq,
-        log_path=str(out / "eval"),
-        best_model_save_path=str(out / "best"),
-        deterministic=True,
-        verbose=0,
-    )
-    start = time.perf_counter()
-    model.learn(
-        total_timesteps=timesteps,
-        callback=[*_callbacks(timesteps, progress), evaluator],
-        tb_log_name=algo,
-    )
-    seconds = time.perf_counter() - start
-    model_path = out / "model.zip"
-    model.save(str(model_path))
     base = train_env.unwrapped
     normalizer = train_env.get_wrapper_attr("normalizer")
     meta = {

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from agents._extras import ALGOS
+from battery_adv_env._validation import check_positive_int
 
 __all__ = [
     "REPORT_SETTINGS",
@@ -265,6 +266,47 @@ class TrainResult:
     metrics: dict[str, Any] = field(default_factory=dict)
 
 
+def _learn_and_save(
+    model: Any,
+    eval_env: Any,
+    timesteps: int,
+    out: Path,
+    eval_freq: int | None,
+    n_eval_episodes: int,
+    progress: bool,
+    tb_log_name: str,
+) -> tuple[float, Path]:
+    """Train ``model`` with a progress bar and an `EvalCallback`; save it; return (seconds, path).
+
+    Evaluation logs go to ``out/eval``, the best model to ``out/best`` and the
+    final one to ``out/model.zip``.
+    """
+    from stable_baselines3.common.callbacks import EvalCallback
+
+    freq = (
+        max(1, timesteps // 20) if eval_freq is None else check_positive_int(eval_freq, "eval_freq")
+    )
+    evaluator = EvalCallback(
+        eval_env,
+        n_eval_episodes=n_eval_episodes,
+        eval_freq=freq,
+        log_path=str(out / "eval"),
+        best_model_save_path=str(out / "best"),
+        deterministic=True,
+        verbose=0,
+    )
+    start = time.perf_counter()
+    model.learn(
+        total_timesteps=timesteps,
+        callback=[*_callbacks(timesteps, progress), evaluator],
+        tb_log_name=tb_log_name,
+    )
+    seconds = time.perf_counter() - start
+    model_path = out / "model.zip"
+    model.save(str(model_path))
+    return seconds, model_path
+
+
 def _callbacks(total: int, progress: bool) -> list[Any]:
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -357,11 +399,8 @@ def train_adversary(
     require_rl()
     if algo not in ALGOS:
         raise ValueError(f"`algo` must be one of {ALGOS}, got {algo!r}")
-    from battery_adv_env._validation import check_positive_int
-
     timesteps = check_positive_int(timesteps, "timesteps")
     _set_threads(threads)
-    from stable_baselines3.common.callbacks import EvalCallback
     from stable_baselines3.common.monitor import Monitor
 
     out = Path(out)
@@ -395,27 +434,9 @@ def train_adversary(
     model = algo_class(algo)(
         policy, train_env, seed=seed, verbose=0, tensorboard_log=str(out / "tb"), **params
     )
-    freq = (
-        max(1, timesteps // 20) if eval_freq is None else check_positive_int(eval_freq, "eval_freq")
+    train_seconds, model_path = _learn_and_save(
+        model, eval_env, timesteps, out, eval_freq, n_eval_episodes, progress, algo
     )
-    evaluator = EvalCallback(
-        eval_env,
-        n_eval_episodes=n_eval_episodes,
-        eval_freq=freq,
-        log_path=str(out / "eval"),
-        best_model_save_path=str(out / "best"),
-        deterministic=True,
-        verbose=0,
-    )
-    start = time.perf_counter()
-    model.learn(
-        total_timesteps=timesteps,
-        callback=[*_callbacks(timesteps, progress), evaluator],
-        tb_log_name=algo,
-    )
-    train_seconds = time.perf_counter() - start
-    model_path = out / "model.zip"
-    model.save(str(model_path))
     metrics = evaluate_model(model, eval_env.unwrapped, episodes=final_episodes, seed=seed + 2)
     metrics.update(train_seconds=train_seconds, timesteps=timesteps)
     meta = adversary_metadata(

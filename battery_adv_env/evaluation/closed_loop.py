@@ -22,7 +22,6 @@ import pandas as pd
 
 from battery_adv_env._validation import check_positive_int
 from battery_adv_env.evaluation.evaluate import (
-    COLUMNS,
     AttackContext,
     AttackSpec,
     ControllerSpec,
@@ -35,6 +34,7 @@ from battery_adv_env.evaluation.evaluate import (
     _row_seed,
     get_attack,
     run_tasks,
+    tidy_frame,
 )
 from battery_adv_env.system import InputDrivenSystem
 
@@ -341,9 +341,4 @@ def closed_loop_evaluate(
         progress=bool(progress),
         desc=progress if isinstance(progress, str) else "closed loop",
     )
-    frame = pd.DataFrame([row for rows in results for row in rows])
-    order = {"original": -1, **{s.name: i for i, s in enumerate(specs)}}
-    frame["_a"] = frame["attack"].map(order)
-    frame = frame.sort_values(["_a", "delta", "series"], kind="stable").drop(columns="_a")
-    cols = list(COLUMNS) + (["forecast", "u"] if keep_arrays else [])
-    return frame[cols].reset_index(drop=True)
+    return tidy_frame(results, specs, keep_arrays)

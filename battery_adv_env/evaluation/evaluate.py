@@ -784,6 +784,18 @@ def evaluate(
         progress=bool(progress),
         desc=progress if isinstance(progress, str) else "evaluate",
     )
+    return tidy_frame(results, specs, keep_arrays)
+
+
+def tidy_frame(
+    results: Sequence[list[dict[str, Any]]], specs: Sequence[Any], keep_arrays: bool
+) -> pd.DataFrame:
+    """Return the rows of every task as one frame in the canonical order and columns.
+
+    Rows are ordered by attack ("original" first, then ``specs``' order), delta
+    and series; the columns are `COLUMNS` (plus "forecast" and "u" when
+    ``keep_arrays``).
+    """
     frame = pd.DataFrame([row for rows in results for row in rows])
     order = {"original": -1, **{s.name: i for i, s in enumerate(specs)}}
     frame["_a"] = frame["attack"].map(order)
