@@ -30,7 +30,7 @@ demo: install
 # Regenerate the README's results section and the figures it shows (docs/results/).
 readme: install
 	$(BIN)/battery-adv reproduce --out docs/results --readme README.md
-	$(BIN)/battery-adv bench > docs/results/bench.md
+	$(BIN)/battery-adv bench --readme README.md > docs/results/bench.md
 
 # The numba MPC kernels compile once (about a minute on a fresh machine) and are cached on disk.
 warmup: install

@@ -7,7 +7,10 @@ import json
 import sys
 from collections.abc import Sequence
 
-__all__ = ["main"]
+__all__ = ["BENCH_MARKERS", "main"]
+
+#: The README lines between which ``battery-adv bench --readme`` writes its table.
+BENCH_MARKERS = ("<!-- bench:start -->", "<!-- bench:end -->")
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -22,7 +25,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from battery_adv_env.bench import format_rows, run_benchmarks
 
     rows = run_benchmarks(only=args.only, repeats=args.repeats)
-    print(json.dumps(rows, indent=2) if args.json else format_rows(rows))
+    text = json.dumps(rows, indent=2) if args.json else format_rows(rows)
+    print(text)
+    if args.readme:
+        from battery_adv_env.evaluation.reproduce import update_readme
+
+        update_readme(args.readme, format_rows(rows), markers=BENCH_MARKERS)
     return 0
 
 
@@ -41,6 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--only", default=None, help="run only benchmarks whose name contains this")
     bench.add_argument("--repeats", type=int, default=None, help="timed repeats per benchmark")
     bench.add_argument("--json", action="store_true", help="print the rows as JSON")
+    bench.add_argument("--readme", default=None, help="also write the table into this README")
     bench.set_defaults(func=_cmd_bench)
 
     from agents.train import add_agent_commands

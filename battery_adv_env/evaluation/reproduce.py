@@ -353,12 +353,15 @@ def reproduce(
     return results
 
 
-def update_readme(path: str | os.PathLike[str], section: str) -> bool:
-    r"""Replace the text between `README_MARKERS` in the file ``path`` with ``section``.
+def update_readme(
+    path: str | os.PathLike[str], section: str, markers: tuple[str, str] = README_MARKERS
+) -> bool:
+    r"""Replace the text between ``markers`` in the file ``path`` with ``section``.
 
     Args:
         path: the README.
         section: the Markdown to put between the markers.
+        markers: the begin and end lines.
 
     Returns:
         True if the file changed.
@@ -377,7 +380,7 @@ def update_readme(path: str | os.PathLike[str], section: str) -> bool:
     """
     file = Path(path)
     text = file.read_text(encoding="utf-8")
-    begin, end = README_MARKERS
+    begin, end = markers
     if begin not in text or end not in text:
         raise ValueError(f"`path` {str(file)!r} must contain the lines {begin!r} and {end!r}")
     head, rest = text.split(begin, 1)
