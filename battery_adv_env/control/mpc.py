@@ -103,8 +103,8 @@ def _check_order(lo: np.ndarray, hi: np.ndarray, lo_name: str, hi_name: str) -> 
     if bad.size:
         t, i = (int(v) for v in bad[0])
         raise ValueError(
-            f"`{lo_name}` must be <= `{hi_name}` elementwise, got {lo_name}={lo[t, i]!r} > "
-            f"{hi_name}={hi[t, i]!r} at step {t}, entry {i}"
+            f"`{lo_name}` must be <= `{hi_name}` elementwise, got {lo_name}={float(lo[t, i])!r} > "
+            f"{hi_name}={float(hi[t, i])!r} at step {t}, entry {i}"
         )
 
 
