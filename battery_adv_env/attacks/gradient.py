@@ -143,11 +143,25 @@ class GradientAttack(Attack):
         )
 
     # -- one evaluation: value and gradient at S + d ------------------------------------
-    def _gradient(
-        self, x0: np.ndarray, S_hat: np.ndarray, plan: Any, x_real: np.ndarray
-    ) -> np.ndarray | None:
-        """Return ``dh/dS_hat`` at ``S_hat`` (shape ``(T, p)``), or None where it is zero."""
-        jac = np.asarray(self.controller.jacobian(x0, S_hat), dtype=float)
+    def _plan_and_jacobian(self, x0: np.ndarray, S_hat: np.ndarray) -> tuple[Any, np.ndarray]:
+        """Return the plan on ``S_hat`` and ``d u*/d S_hat``, from one solve where possible."""
+        both = getattr(self.controller, "jacobian_with_plan", None)
+        if both is not None:
+            plan, jac = both(x0, S_hat)
+        else:
+            plan, jac = self.controller.plan(x0, S_hat), self.controller.jacobian(x0, S_hat)
+        return plan, np.asarray(jac, dtype=float)
+
+    def _value_and_gradient(
+        self, x0: np.ndarray, S: np.ndarray, S_hat: np.ndarray
+    ) -> tuple[float, Any, np.ndarray | None]:
+        """Return ``(h, plan, dh/dS_hat)`` at ``S_hat``; the gradient is None where it is zero."""
+        plan, jac = self._plan_and_jacobian(x0, S_hat)
+        h, plan, x_real = evaluate(self.target, self.controller, x0, S, S_hat, plan=plan)
+        return h, plan, self._gradient(jac, plan, x_real)
+
+    def _gradient(self, jac: np.ndarray, plan: Any, x_real: np.ndarray) -> np.ndarray | None:
+        """Return ``dh/dS_hat`` (shape ``(T, p)``) from the jacobian, or None where it is zero."""
         grad, scale = forecast_gradient(self.target, self.controller.system, jac, plan.u, x_real)
         if scale == 0 or not np.all(np.isfinite(grad)) or np.linalg.norm(grad) <= ZERO_RTOL * scale:
             return None
@@ -169,8 +183,7 @@ class GradientAttack(Attack):
         ctrl = self.controller
         S = self._forecast_2d(forecast, ctrl.system.p, ctrl.horizon)
         x0 = ctrl.system.check_x0(x0)
-        h0, plan0, x0_real = evaluate(self.target, ctrl, x0, S, S)
-        grad0 = self._gradient(x0, S, plan0, x0_real)
+        h0, _, grad0 = self._value_and_gradient(x0, S, S)
         info: dict[str, Any] = {
             "iterations": 1,
             "history": [h0],
@@ -217,14 +230,17 @@ class GradientAttack(Attack):
             m = np.zeros_like(S)
             v = np.zeros_like(S)
             for k in range(self.steps + 1):
-                h, plan, x_real = evaluate(self.target, self.controller, x0, S, S + d)
+                if k == self.steps:  # the last iterate needs only its value
+                    h, _, _ = evaluate(self.target, self.controller, x0, S, S + d)
+                    g = None
+                else:
+                    h, _, g = self._value_and_gradient(x0, S, S + d)
                 info["iterations"] += 1
                 info["history"].append(h)
                 if h > best_h:
                     best_d, best_h = d, h
                 if k == self.steps:
                     break
-                g = self._gradient(x0, S + d, plan, x_real)
                 if g is None:
                     d = random_in_ball(self.rng, S.shape, self.delta, self.norm)
                     info["random_jumps"] += 1

@@ -265,15 +265,23 @@ def forecast_gradient(
 
 
 def evaluate(
-    target: Target, controller: Any, x0: np.ndarray, S: np.ndarray, S_hat: np.ndarray
+    target: Target,
+    controller: Any,
+    x0: np.ndarray,
+    S: np.ndarray,
+    S_hat: np.ndarray,
+    plan: Any = None,
 ) -> tuple[float, Any, np.ndarray]:
-    """Plan on ``S_hat`` and score the plan against the real series ``S``.
+    """Plan on ``S_hat`` (unless ``plan``, the controller's plan on ``S_hat``, is given).
+
+    The plan is scored against the real series ``S``.
 
     Returns:
         ``(h, plan, x)``: the target value, the controller's `Plan` and the real
         trajectory (rollout of ``plan.u`` on ``S``, shape ``(T + 1, n)``).
     """
-    plan = controller.plan(x0, S_hat)
+    if plan is None:
+        plan = controller.plan(x0, S_hat)
     system = controller.system
     lifted = system.lift(plan.u.shape[0])
     x = np.empty((plan.u.shape[0] + 1, system.n))
