@@ -204,8 +204,6 @@ class CostAttack(Attack):
         unit, exact = self.direction(T)
         lam1 = self._directions[(T, self.norm)][2]
         d = self.sign * self.delta * unit
-        psi = self.system.lift(T).Psi
-
         system, lifted = self.system, self.system.lift(T)
         # the LQR's own plan: Theorem 1 holds and the closed form skips the plan's rollout
         fast = isinstance(ctrl, LQRController) and type(ctrl).plan is LQRController.plan
@@ -222,7 +220,7 @@ class CostAttack(Attack):
             um = u.reshape(T, system.m)
             return x0_cost + float(x @ (lifted.Qbar @ x)) + float(np.sum((um @ system.R) * um))
 
-        increase = self.delta**2 * lam1 if self.norm == "l2" else float(d @ psi @ d)
+        increase = self.delta**2 * lam1 if self.norm == "l2" else float(d @ lifted.Psi @ d)
         info = {
             "guaranteed_increase": increase,
             "optimal": exact and fast,
