@@ -3,7 +3,12 @@
 - `LearnedAttack` (`agents.learned_attack`): a trained adversary policy as an `Attack`;
 - `train_adversary`, `adversary_report` (`agents.train`): training on `AdversaryEnv`;
 - `RLController`, `train_controller` (`agents.rl_controller`): an RL battery
-  controller, the second victim of the forecast attacks.
+  controller, the second victim of the forecast attacks;
+- `ModelFileError` (`agents.model_files`): a model or metadata file that
+  exists but cannot be read (the message names the file).
+
+`agents.train` and `agents.rl_controller` re-export the names of the modules
+of one concept each that hold the code (see their docstrings).
 
 Importing `agents` needs neither torch nor SB3; using a trained model or
 training one does, and raises an `ImportError` naming the extra when they
@@ -18,6 +23,7 @@ from typing import Any
 
 __all__ = [
     "LearnedAttack",
+    "ModelFileError",
     "PolicyGradientAttack",
     "RLController",
     "adversary_report",
@@ -27,13 +33,14 @@ __all__ = [
 ]
 
 _WHERE = {
-    "LearnedAttack": "learned_attack",
-    "adversary_report": "train",
-    "train_adversary": "train",
-    "PolicyGradientAttack": "rl_controller",
-    "RLController": "rl_controller",
-    "controller_report": "rl_controller",
-    "train_controller": "rl_controller",
+    "LearnedAttack": "learned_policy",
+    "ModelFileError": "model_files",
+    "adversary_report": "report",
+    "train_adversary": "adversary",
+    "PolicyGradientAttack": "policy_attack",
+    "RLController": "rl_policy",
+    "controller_report": "transfer",
+    "train_controller": "controller_training",
 }
 
 

@@ -8,9 +8,13 @@ extra to install.
 from __future__ import annotations
 
 import importlib
+import pickle
+import zipfile
 from pathlib import Path
 from types import ModuleType
 from typing import Any
+
+from agents.model_files import ModelFileError
 
 __all__ = [
     "ALGOS",
@@ -105,10 +109,26 @@ def load_model(path: Any, algo: str) -> Any:
 
     Raises:
         FileNotFoundError: if ``path`` is not a file.
+        ModelFileError: if the file is not an SB3 model (not a zip, or no SB3
+            data in it); the message names the file.
         ValueError: on an unknown ``algo``.
         ImportError: if the "rl" extra is missing.
     """
     file = Path(path)
     if not file.is_file():
         raise FileNotFoundError(f"`model` file {str(file)!r} does not exist")
-    return algo_class(algo).load(str(file), device="cpu")
+    cls = algo_class(algo)
+    try:
+        return cls.load(str(file), device="cpu")
+    except (KeyError, AssertionError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise _not_a_model(file, algo, exc) from exc
+    except pickle.UnpicklingError as exc:  # not a ValueError subclass
+        raise _not_a_model(file, algo, exc) from exc
+
+
+def _not_a_model(file: Path, algo: str, exc: BaseException) -> ModelFileError:
+    detail = " ".join(str(exc).split()) or type(exc).__name__
+    return ModelFileError(
+        f"`model` file {str(file)!r} is not an SB3 {algo.upper()} model saved by "
+        f"model.save() ({type(exc).__name__}: {detail})"
+    )

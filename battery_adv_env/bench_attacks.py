@@ -1,102 +1,26 @@
-"""Benchmarks of the attacks, each next to a reference run on the same problem in the same process.
+"""Deprecated alias of `battery_adv_env.bench.attacks` (the benchmarks moved into one package).
 
-- `bench_cost_attack`: `CostAttack.perturb` at ``T = 120`` (the eigenvector is
-  cached per horizon) against the naive computation per call (``eigh`` of
-  ``Psi`` and two LQR solves with ``numpy.linalg.solve``).
-- `bench_gradient_attack`: the one-step `GradientAttack` (target ``max_u``) on
-  the box-constrained MPC (``u`` in ``[10, 30]``) of a PJM-like series
-  ``15 + 3 sin(2 pi t / 24)`` at ``T = 120`` against cvxpy's differentiation of
-  the same DPP problem (``solve(requires_grad=True)`` then ``backward()``
-  for the gradient of ``max_u``). Ours includes the attack step and the plan
-  on the tampered forecast; the reference only the gradient.
+Every public name still resolves here, with a `DeprecationWarning`; import
+`battery_adv_env.bench.attacks` instead.
 """
 
 from __future__ import annotations
 
+import importlib
+import warnings
 from typing import Any
 
-import numpy as np
+_NEW = "battery_adv_env.bench.attacks"
 
-from battery_adv_env.bench import median_ms
-from battery_adv_env.system import InputDrivenSystem
-
-__all__ = ["bench_cost_attack", "bench_gradient_attack"]
-
-_T = 120
+__all__ = list(importlib.import_module(_NEW).__all__)
 
 
-def _pjm_like(T: int) -> np.ndarray:
-    return 15.0 + 3.0 * np.sin(2.0 * np.pi * np.arange(T) / 24.0)
-
-
-def bench_cost_attack(repeats: int = 200) -> list[dict[str, Any]]:
-    """Time `CostAttack.perturb` (l2, paper system, ``T = 120``) against the naive numpy route."""
-    from battery_adv_env.attacks import CostAttack
-
-    system = InputDrivenSystem.paper()
-    S = _pjm_like(_T)
-    attack = CostAttack(system, delta=2.0)
-    lifted = system.lift(_T)
-    K, L = np.asarray(lifted.K), np.asarray(lifted.L)
-
-    def naive() -> float:
-        psi = L.T @ np.linalg.solve(K, L)
-        _, vecs = np.linalg.eigh(psi)
-        S_hat = S + 2.0 * vecs[:, -1]
-        u_hat = -np.linalg.solve(K, lifted.k(np.ones(1), S_hat))
-        u = -np.linalg.solve(K, lifted.k(np.ones(1), S))
-        return system.cost(u_hat, S, 1.0) - system.cost(u, S, 1.0)
-
-    ours = median_ms(lambda: attack.perturb(1.0, S), repeats)
-    ref = median_ms(naive, max(5, repeats // 10))
-    return [
-        {
-            "name": f"CostAttack.perturb (l2, T={_T})",
-            "ours_ms": ours,
-            "reference": "numpy: eigh(Psi) + 2 LQR solves per call",
-            "reference_ms": ref,
-        }
-    ]
-
-
-def bench_gradient_attack(repeats: int = 100) -> list[dict[str, Any]]:
-    """Time a one-step `GradientAttack` (max_u, box MPC, ``T = 120``) against cvxpy backward()."""
-    import cvxpy as cp
-
-    from battery_adv_env.attacks import GradientAttack
-    from battery_adv_env.control import MPCController
-
-    system = InputDrivenSystem.paper()
-    S = _pjm_like(_T)
-    ctrl = MPCController(system, _T, u_min=10.0, u_max=30.0)
-    attack = GradientAttack(ctrl, "max_u", delta=2.0)
-
-    u = cp.Variable(_T)
-    x = cp.Variable(_T + 1)
-    x0 = cp.Parameter()
-    s = cp.Parameter(_T)
-    cons = [x[0] == x0, x[1:] == x[:-1] - u + s, u >= 10.0, u <= 30.0]
-    prob = cp.Problem(cp.Minimize(cp.sum_squares(x) + cp.sum_squares(u)), cons)
-    x0.value, s.value = 1.0, S
-
-    def reference() -> np.ndarray:
-        prob.solve(requires_grad=True)
-        seed = np.zeros(_T)
-        seed[int(np.argmax(u.value))] = 1.0
-        x.gradient = np.zeros(_T + 1)
-        u.gradient = seed
-        prob.backward()
-        return np.asarray(s.gradient, dtype=float)
-
-    ours = median_ms(lambda: attack.perturb(1.0, S), repeats)
-    ref = median_ms(reference, max(5, repeats // 10))
-    diff = float(np.max(np.abs(attack.perturb(1.0, S).info["gradient"].ravel() - reference())))
-    return [
-        {
-            "name": f"GradientAttack fgsm max_u (box MPC, T={_T})",
-            "ours_ms": ours,
-            "reference": "cvxpy solve(requires_grad=True) + backward()",
-            "reference_ms": ref,
-            "gradient_max_abs_diff": diff,
-        }
-    ]
+def __getattr__(name: str) -> Any:
+    if name in __all__:
+        warnings.warn(
+            f"battery_adv_env.bench_attacks is deprecated; import {name} from {_NEW}",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return getattr(importlib.import_module(_NEW), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

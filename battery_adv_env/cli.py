@@ -1,4 +1,9 @@
-"""The ``battery-adv`` command line: ``demo``, ``bench``, ``data`` and the experiment commands."""
+"""The ``battery-adv`` command line: ``demo``, ``bench``, ``data`` and the experiment commands.
+
+Errors follow argparse: a bad flag, or any error a command meets, prints one
+line ``battery-adv CMD: error: ...`` on stderr and exits with status 2; ``--debug``
+(anywhere on the line) shows the traceback instead.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +11,9 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
+
+from battery_adv_env._validation import check_positive_int, flag_type
 
 __all__ = ["BENCH_MARKERS", "main"]
 
@@ -28,17 +36,28 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     text = json.dumps(rows, indent=2) if args.json else format_rows(rows)
     print(text)
     if args.readme:
-        from battery_adv_env.evaluation.reproduce import update_readme
+        from battery_adv_env.evaluation.readme import update_readme
 
         update_readme(args.readme, format_rows(rows), markers=BENCH_MARKERS)
     return 0
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """An `argparse.ArgumentParser` whose usage errors are one line on stderr (exit 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        """Print ``PROG: error: MESSAGE (see --help)`` and exit with status 2."""
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of ``battery-adv``."""
-    parser = argparse.ArgumentParser(
+    parser = _OneLineParser(
         prog="battery-adv",
         description="Adversarial forecasts against model-based battery control.",
+    )
+    parser.add_argument(
+        "--debug", action="store_true", help="show the traceback of an error (any position)"
     )
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -47,14 +66,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="benchmarks: our code next to the reference, medians")
     bench.add_argument("--only", default=None, help="run only benchmarks whose name contains this")
-    bench.add_argument("--repeats", type=int, default=None, help="timed repeats per benchmark")
+    bench.add_argument(
+        "--repeats",
+        type=flag_type(check_positive_int),
+        default=None,
+        help="timed repeats per benchmark (>= 1)",
+    )
     bench.add_argument("--json", action="store_true", help="print the rows as JSON")
     bench.add_argument("--readme", default=None, help="also write the table into this README")
     bench.set_defaults(func=_cmd_bench)
 
-    from agents.train import add_agent_commands
+    from agents.commands import add_agent_commands
     from battery_adv_env.data.fetch import add_data_commands
-    from battery_adv_env.evaluation.reproduce import add_experiment_commands
+    from battery_adv_env.evaluation.commands import add_experiment_commands
 
     add_data_commands(sub)
     add_experiment_commands(sub)
@@ -63,10 +87,28 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the ``battery-adv`` command line; returns the exit code."""
+    """Run the ``battery-adv`` command line; returns the exit code.
+
+    Exit status 0 on success, 2 on a bad flag or any error (one line on stderr),
+    130 on Ctrl-C. With ``--debug`` the error's traceback is raised instead.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    argv = [a for a in argv if a != "--debug"]
     parser = build_parser()
     args = parser.parse_args(argv)
-    return int(args.func(args) or 0)
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        sys.stderr.write("battery-adv: interrupted\n")
+        return 130
+    except Exception as exc:
+        if debug:
+            raise
+        name = " ".join(str(a) for a in (parser.prog, getattr(args, "command", None)) if a)
+        message = " ".join(str(exc).split()) or type(exc).__name__
+        sys.stderr.write(f"{name}: error: {message} (--debug shows the traceback)\n")
+        return 2
 
 
 if __name__ == "__main__":

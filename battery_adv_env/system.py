@@ -13,6 +13,7 @@ where the dimension is 1; vectors of a whole horizon are stacked time-major
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -27,6 +28,10 @@ from battery_adv_env._validation import (
 )
 
 __all__ = ["InputDrivenSystem", "LiftedSystem"]
+
+#: `InputDrivenSystem.check_scale` skips the exact check when a norm bound puts
+#: the uncontrolled cost below ``exp(_LOG_SAFE_COST) = 1e300``.
+_LOG_SAFE_COST = math.log(1e300)
 
 
 def _readonly(arr: np.ndarray) -> np.ndarray:
@@ -152,6 +157,13 @@ class InputDrivenSystem:
         self._check_symmetric(self.Q, "Q", definite=False)
         self._check_symmetric(self.R, "R", definite=True)
         self._lifted: dict[int, LiftedSystem] = {}
+        with np.errstate(over="ignore", invalid="ignore"):
+            norms = [np.linalg.norm(mat, 2) for mat in (self.A, self.C, self.Q)]
+        # log-norms for the overflow screen of `check_scale` (inf when a norm overflows)
+        self._log_norms = tuple(
+            float(np.log(v)) if np.isfinite(v) and v > 0 else (np.inf if v > 0 else -np.inf)
+            for v in norms
+        )
 
     @classmethod
     def paper(cls) -> InputDrivenSystem:
@@ -210,6 +222,73 @@ class InputDrivenSystem:
     def check_actions(self, u: Any, horizon: int | None = None) -> np.ndarray:
         """Return an action sequence as a new array of shape ``(T, m)``."""
         return as_time_major(u, "u", horizon, self.m)
+
+    def check_scale(self, x0: np.ndarray, S: np.ndarray, name: str = "S") -> None:
+        """Raise if the problem data overflow float64: the uncontrolled cost is not finite.
+
+        The test is on ``J(0; S, x0)``, the cost of Eq. (2) of the zero input
+        sequence from ``x0`` on ``S``; an optimal plan costs at most that much, so
+        when it is finite the plan's cost is too (up to rounding). A cheap
+        norm bound screens out ordinary inputs (``J(0) <= 1e300`` guaranteed),
+        so the exact rollout runs only for huge inputs.
+
+        Args:
+            x0: initial state, shape ``(n,)`` (non-finite entries are not this
+                check's business: it then returns).
+            S: external series, shape ``(T, p)`` (likewise).
+            name: the series' argument name for the error message.
+
+        Raises:
+            ValueError: naming ``x0`` when the free response of ``x0`` alone
+                overflows, else naming ``name``.
+
+        Example:
+            >>> import numpy as np
+            >>> system = InputDrivenSystem.paper()
+            >>> system.check_scale(np.ones(1), np.full((3, 1), 1e10), "forecast")
+            >>> try:
+            ...     system.check_scale(np.ones(1), np.full((3, 1), 1e200), "forecast")
+            ... except ValueError as exc:
+            ...     print(str(exc)[:29])
+            `forecast` overflows float64:
+        """
+        T = S.shape[0]
+        size_x0 = float(np.abs(x0).max()) if x0.size else 0.0
+        size_s = float(np.abs(S).max()) if S.size else 0.0
+        log_a, log_c, log_q = self._log_norms
+        # |x_t| <= a^t (|x0| + t c |S|_max), so J(0) <= q (T + 1) a^(2T) (|x0| + T c |S|_max)^2
+        if size_x0 < 1e100 and size_s < 1e100 and max(log_a, log_c, log_q) < 100.0:
+            drive = size_x0 + T * math.exp(log_c) * size_s
+            if drive == 0.0:
+                return
+            bound = log_q + math.log(T + 1.0) + 2.0 * T * max(log_a, 0.0) + 2.0 * math.log(drive)
+            if bound <= _LOG_SAFE_COST:
+                return
+        if not (math.isfinite(size_x0) and math.isfinite(size_s)):
+            return  # NaN or inf: the callers' finiteness checks report it
+        if not np.isfinite(self._free_cost(x0, np.zeros_like(S))):
+            raise ValueError(
+                "`x0` overflows float64: the cost of its uncontrolled trajectory is not finite "
+                f"(largest |x0| {float(np.max(np.abs(x0))):.3g}); rescale the problem"
+            )
+        if not np.isfinite(self._free_cost(x0, S)):
+            raise ValueError(
+                f"`{name}` overflows float64: the cost of the uncontrolled trajectory on it is "
+                f"not finite (largest |{name}| {float(np.max(np.abs(S))):.3g}); rescale the problem"
+            )
+
+    def _free_cost(self, x0: np.ndarray, S: np.ndarray) -> float:
+        """Return ``J(0; S, x0)`` (inf or NaN when it overflows)."""
+        with np.errstate(over="ignore", invalid="ignore"):
+            drive = S @ self.C.T
+            x = x0.astype(float)
+            total = float(x @ self.Q @ x)
+            for t in range(S.shape[0]):
+                x = self.A @ x + drive[t]
+                total += float(x @ self.Q @ x)
+                if not np.isfinite(total):
+                    break
+        return total
 
     # -- lifted form --------------------------------------------------------------
     def lift(self, horizon: int) -> LiftedSystem:

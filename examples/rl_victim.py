@@ -1,8 +1,9 @@
 """Train an RL battery controller and measure how the forecast attacks transfer to it.
 
-CleanRL-style: the settings are the fields of `Args`; the work is done by
-`agents.rl_controller` (``train_controller``, ``transfer_table`` via
-``controller_report``), the same code as ``battery-adv train-controller --report``.
+CleanRL-style: the settings are the fields of `Args` (numbers are checked
+when parsed); the work is done by `agents.transfer.controller_report`
+(``train_controller``, then ``transfer_table``), the same code as
+``battery-adv train-controller --report``.
 
     python examples/rl_victim.py --timesteps 250000 --out results/rl_victim
 
@@ -14,6 +15,11 @@ from __future__ import annotations
 import argparse
 import dataclasses
 from dataclasses import dataclass
+
+from battery_adv_env._validation import check_nonnegative_int, check_positive_int, flag_type
+
+#: Parse-time checks of the numeric fields (argparse names the flag in its error).
+CHECKS = {"timesteps": flag_type(check_positive_int), "seed": flag_type(check_nonnegative_int)}
 
 
 @dataclass
@@ -33,7 +39,7 @@ class Args:
 def parse(argv: list[str] | None = None) -> Args:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     for f in dataclasses.fields(Args):
-        kind = int if str(f.type) == "int" else str
+        kind = CHECKS.get(f.name, str)
         parser.add_argument("--" + f.name.replace("_", "-"), type=kind, default=f.default)
     return Args(**vars(parser.parse_args(argv)))
 
@@ -42,7 +48,7 @@ def main(args: Args) -> dict:
     import torch
 
     torch.set_num_threads(1)
-    from agents.rl_controller import controller_report
+    from agents.transfer import controller_report
 
     report = controller_report(
         args.out, model=args.model, timesteps=args.timesteps, algo=args.algo, seed=args.seed

@@ -1,8 +1,9 @@
 """Train the learned forecast adversary, or regenerate the README's adversary table.
 
-CleanRL-style: the settings are the fields of `Args`; the work is done by
-`agents.train` (``train_adversary`` / ``adversary_report``), the same code as
-``battery-adv train-adversary``.
+CleanRL-style: the settings are the fields of `Args` (numbers are checked
+when parsed, as ``battery-adv`` does); the work is done by
+`agents.adversary.train_adversary` / `agents.report.adversary_report`, the
+same code as ``battery-adv train-adversary``.
 
     python examples/train_adversary.py --timesteps 120000
     python examples/train_adversary.py --report --out results/adversary
@@ -17,6 +18,20 @@ import dataclasses
 import json
 import os
 from dataclasses import dataclass
+
+from battery_adv_env._validation import (
+    check_nonnegative,
+    check_nonnegative_int,
+    check_positive_int,
+    flag_type,
+)
+
+#: Parse-time checks of the numeric fields (argparse names the flag in its error).
+CHECKS = {
+    "delta": flag_type(check_nonnegative, float),
+    "timesteps": flag_type(check_positive_int),
+    "seed": flag_type(check_nonnegative_int),
+}
 
 
 @dataclass
@@ -50,8 +65,7 @@ def parse(argv: list[str] | None = None) -> Args:
         if f.type in (bool, "bool"):
             parser.add_argument(flag, action="store_true")
         else:
-            kind = {"int": int, "float | None": float}.get(str(f.type), str)
-            parser.add_argument(flag, type=kind, default=f.default)
+            parser.add_argument(flag, type=CHECKS.get(f.name, str), default=f.default)
     return Args(**vars(parser.parse_args(argv)))
 
 
@@ -59,7 +73,8 @@ def main(args: Args) -> dict:
     import torch
 
     torch.set_num_threads(1)
-    from agents.train import adversary_report, train_adversary
+    from agents.adversary import train_adversary
+    from agents.report import adversary_report
 
     if args.report:
         report = adversary_report(args.out, data_path=args.data, seed=args.seed, algo=args.algo)

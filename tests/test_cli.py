@@ -52,3 +52,66 @@ def test_bench_rows_and_readme_table(tmp_path, capsys):
     assert "old" not in text
     assert "| CostAttack.perturb" in text
     assert np.isfinite(rows[0]["reference_ms"])
+
+
+# -- the command line's error convention: one line, exit 2, --debug for the traceback ------
+def _one_error_line(capsys) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert "Traceback" not in err[0]
+    return err[0]
+
+
+@pytest.mark.parametrize(
+    ("argv", "flag", "says"),
+    [
+        (["bench", "--repeats", "0"], "--repeats", "must be >= 1, got 0"),
+        (["bench", "--repeats", "-1"], "--repeats", "must be >= 1, got -1"),
+        (["bench", "--repeats", "two"], "--repeats", "must be an integer, got 'two'"),
+    ],
+)
+def test_a_bad_flag_is_one_line_naming_it_with_exit_2(capsys, argv, flag, says):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    line = _one_error_line(capsys)
+    assert line.startswith("battery-adv bench: error: argument ")
+    assert flag in line
+    assert says in line
+
+
+def test_an_unknown_command_is_one_line_with_exit_2(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["no-such-command"])
+    assert exc.value.code == 2
+    assert "invalid choice: 'no-such-command'" in _one_error_line(capsys)
+
+
+def test_an_error_inside_a_command_is_one_line_with_exit_2(capsys, monkeypatch, tmp_path):
+    monkeypatch.setenv("BATTERY_ADV_DATA", str(tmp_path))  # an empty folder: no PJM data
+    assert main(["demo"]) == 2
+    line = _one_error_line(capsys)
+    assert line.startswith("battery-adv demo: error: PJM data for region")
+    assert str(tmp_path) in line
+    assert line.endswith("(--debug shows the traceback)")
+
+
+@pytest.mark.parametrize("where", ["first", "last"])
+def test_debug_anywhere_raises_the_original_error(monkeypatch, tmp_path, where):
+    from battery_adv_env.data import DataNotFoundError
+
+    monkeypatch.setenv("BATTERY_ADV_DATA", str(tmp_path))
+    argv = ["--debug", "demo"] if where == "first" else ["demo", "--debug"]
+    with pytest.raises(DataNotFoundError, match="not found"):
+        main(argv)
+
+
+def test_ctrl_c_exits_130_without_a_traceback(capsys, monkeypatch):
+    import battery_adv_env.demo as demo
+
+    def interrupted():
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(demo, "run_demo", interrupted)
+    assert main(["demo"]) == 130
+    assert _one_error_line(capsys) == "battery-adv: interrupted"

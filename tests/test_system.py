@@ -143,3 +143,63 @@ def test_lift_long_unstable_horizon_still_solves():
     # the solve is backward stable: the residual is small relative to ||K|| ||z||
     resid = np.linalg.norm(lifted.K @ z - lifted.K @ rhs)
     assert resid <= 1e-10 * np.linalg.norm(lifted.K, 2) * np.linalg.norm(z)
+
+
+# -- hostile inputs: bool and complex numbers, overflow ------------------------------------------
+
+
+@pytest.mark.parametrize("key", ["A", "B", "C", "Q", "R"])
+@pytest.mark.parametrize(
+    ("value", "kind"),
+    [
+        (True, "bool"),
+        ([[True]], "bool"),
+        (1 + 0j, "complex"),
+        (np.ones((1, 1), complex), "complex"),
+    ],
+)
+def test_bool_and_complex_system_matrices_are_type_errors(key, value, kind):
+    args = {"A": 1.0, "B": -1.0, "C": 1.0, "Q": 1.0, "R": 1.0} | {key: value}
+    with pytest.raises(TypeError, match=rf"`{key}` must be numeric \(real, not {kind}\)"):
+        InputDrivenSystem(**args)
+
+
+def test_integer_matrices_are_accepted():
+    system = InputDrivenSystem(
+        np.eye(2, dtype=int), [[1], [0]], [[0], [1]], np.eye(2, dtype=int), 2
+    )
+    assert system.A.dtype == np.float64
+    np.testing.assert_array_equal(system.R, [[2.0]])
+
+
+@pytest.mark.parametrize(
+    ("call", "arg", "kind"),
+    [
+        (lambda s: s.rollout(True, [1.0], [1.0]), "x0", "bool"),
+        (lambda s: s.rollout(1j, [1.0], [1.0]), "x0", "complex"),
+        (lambda s: s.rollout(1.0, [True], [1.0]), "u", "bool"),
+        (lambda s: s.rollout(1.0, [1.0], np.ones(1, dtype=complex)), "S", "complex"),
+        (lambda s: s.cost([1.0], [False], 1.0), "S", "bool"),
+    ],
+)
+def test_bool_and_complex_simulation_inputs_are_type_errors(call, arg, kind):
+    with pytest.raises(TypeError, match=rf"`{arg}` must be numeric \(real, not {kind}\)"):
+        call(InputDrivenSystem.paper())
+
+
+def test_check_scale_flags_exactly_the_overflowing_uncontrolled_cost():
+    system = InputDrivenSystem(1.5, -1.0, 1.0, 1.0, 1.0)
+    T = 40
+    for scale in (1.0, 1e100, 1e140, 1e145, 1e150, 1e200):
+        S = np.full((T, 1), scale)
+        # the independent value: x_t = 1.5^t + s (1.5^t - 1) / 0.5, summed in long double
+        t = np.arange(T + 1, dtype=np.longdouble)
+        x = 1.5**t + np.longdouble(scale) * (1.5**t - 1) / 0.5
+        overflow = float(np.sum(x * x)) == np.inf
+        if overflow:
+            with pytest.raises(ValueError, match=r"`forecast` overflows float64"):
+                system.check_scale(np.ones(1), S, "forecast")
+        else:
+            system.check_scale(np.ones(1), S, "forecast")
+    with pytest.raises(ValueError, match=r"`x0` overflows float64"):
+        system.check_scale(np.full(1, 1e300), np.zeros((T, 1)), "forecast")

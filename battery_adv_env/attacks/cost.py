@@ -194,11 +194,14 @@ class CostAttack(Attack):
             The `AttackResult`; targets are the true costs before and after.
 
         Raises:
-            ValueError: on a wrong shape or a non-finite entry.
+            TypeError: if ``x0`` or ``forecast`` is not an array of real numbers.
+            ValueError: on a wrong shape, a non-finite entry or data that overflow
+                float64 (see `InputDrivenSystem.check_scale`).
         """
         horizon = self.controller.horizon if self.controller is not None else None
         S = self._forecast_2d(forecast, self.system.p, horizon)
         x0 = self.system.check_x0(x0)
+        self.system.check_scale(x0, S, "forecast")
         T = S.shape[0]
         ctrl = self._controller_for(T)
         unit, exact = self.direction(T)

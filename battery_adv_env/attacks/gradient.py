@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from battery_adv_env._validation import check_positive_int
+from battery_adv_env._validation import check_positive_int, check_seed_or_generator
 from battery_adv_env.attacks.base import (
     Attack,
     AttackResult,
@@ -74,7 +74,7 @@ class GradientAttack(Attack):
 
     Raises:
         TypeError: on a wrong type for an argument.
-        ValueError: on a negative budget, unknown norm, method or target.
+        ValueError: on a negative budget or `seed`, unknown norm, method or target.
 
     ``info`` holds "iterations" (plans solved), "history" (target value of
     every iterate), "gradient" (``dh/dS_hat`` at ``S``, shape ``(T, p)``),
@@ -126,11 +126,7 @@ class GradientAttack(Attack):
         if restarts < 0:
             raise ValueError(f"`restarts` must be >= 0, got {restarts!r}")
         self.restarts = int(restarts)
-        if isinstance(seed, bool) or (
-            seed is not None and not isinstance(seed, (int, np.integer, np.random.Generator))
-        ):
-            raise TypeError(f"`seed` must be an int, a numpy Generator or None, got {seed!r}")
-        self.rng = np.random.default_rng(seed)
+        self.rng = np.random.default_rng(check_seed_or_generator(seed, "seed"))
         self.smooth = None if smooth is None else _positive_float(smooth, "smooth")
         self.target = make_target(
             target, system=controller.system, controller=controller, smooth=self.smooth

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from battery_adv_env._validation import as_finite_array
+from battery_adv_env._validation import as_finite_array, check_seed_or_generator
 from battery_adv_env.attacks.base import Attack, AttackResult, norm_of
 from battery_adv_env.attacks.targets import evaluate, make_target
 
@@ -37,7 +37,7 @@ class RandomAttack(Attack):
 
     Raises:
         TypeError: on a wrong type for an argument.
-        ValueError: on a negative budget, unknown norm, kind or target.
+        ValueError: on a negative budget or `seed`, unknown norm, kind or target.
 
     Without a controller ``target_before`` and ``target_after`` are NaN. The
     status is always "ok".
@@ -64,10 +64,7 @@ class RandomAttack(Attack):
         super().__init__(delta, norm)
         if kind not in _KINDS:
             raise ValueError(f"`kind` must be one of {_KINDS}, got {kind!r}")
-        if seed is not None and not isinstance(seed, (int, np.integer, np.random.Generator)):
-            raise TypeError(f"`seed` must be an int, a numpy Generator or None, got {seed!r}")
-        if isinstance(seed, bool):
-            raise TypeError(f"`seed` must be an int, a numpy Generator or None, got {seed!r}")
+        seed = check_seed_or_generator(seed, "seed")
         if controller is not None and not (
             hasattr(controller, "plan") and hasattr(controller, "system")
         ):

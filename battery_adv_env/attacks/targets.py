@@ -19,12 +19,14 @@ comes from a smooth surrogate: ``tau log sum exp(u / tau)`` for a max,
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from battery_adv_env._validation import as_real_array
 from battery_adv_env.system import InputDrivenSystem
 
 __all__ = [
@@ -111,7 +113,7 @@ def controller_bounds(controller: Any, horizon: int, n: int, m: int) -> dict[str
         val = read(name)
         if val is None:
             return np.full(shape, fill)
-        arr = np.asarray(val, dtype=float)
+        arr = as_real_array(val, f"controller.{name}")
         if arr.ndim == 1 and arr.size == shape[0] * shape[1] and arr.size != shape[1]:
             arr = arr.reshape(shape)
         return np.array(np.broadcast_to(arr, shape), dtype=float)
@@ -167,35 +169,20 @@ def make_target(
         if len(target) != 2 or not all(callable(f) for f in target):
             raise TypeError(f"`target` pair must be two callables (h, grad), got {target!r}")
         h, grad = target
-        return Target("custom", lambda u, x: float(h(u, x)), grad)
+        return Target("custom", functools.partial(_float_of, h), grad)
     if not isinstance(target, str):
         raise TypeError(
             f"`target` must be a name in {TARGETS} or a pair (h, grad), got {type(target).__name__}"
         )
-    if target == "max_u":
-        return Target(
-            "max_u",
-            lambda u, x: float(u.max()),
-            lambda u, x: (_max_grad(u, smooth), np.zeros_like(x)),
-        )
-    if target == "min_u":
-        return Target(
-            "min_u",
-            lambda u, x: float((-u).max()),
-            lambda u, x: (-_max_grad(-u, smooth), np.zeros_like(x)),
-        )
-    if target == "l1_u":
-        return Target(
-            "l1_u",
-            lambda u, x: float(np.abs(u).sum()),
-            lambda u, x: (_abs_grad(u, smooth), np.zeros_like(x)),
-        )
+    if target in _SIMPLE:
+        value, grad = _SIMPLE[target]
+        return Target(target, value, functools.partial(grad, smooth=smooth))
     if target == "cost":
         Q, R = system.Q, system.R
         return Target(
             "cost",
-            lambda u, x: float(np.einsum("ti,ij,tj->", x, Q, x) + np.einsum("ti,ij,tj->", u, R, u)),
-            lambda u, x: (2.0 * u @ R, 2.0 * x @ Q),
+            functools.partial(_cost_value, Q=Q, R=R),
+            functools.partial(_cost_grad, Q=Q, R=R),
         )
     if target == "state_violation":
         T = getattr(controller, "horizon", 1)
@@ -205,28 +192,80 @@ def make_target(
                 "`target` 'state_violation' needs a controller with state bounds "
                 f"(x_min / x_max), got {type(controller).__name__}"
             )
-
-        def _bounds(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            b = controller_bounds(controller, x.shape[0] - 1, x.shape[1], system.m)
-            return b["x_min"], b["x_max"]
-
-        def value(u: np.ndarray, x: np.ndarray) -> float:
-            lo_, hi_ = _bounds(x)
-            xs = x[1:]
-            return float(np.maximum(xs - hi_, 0.0).sum() + np.maximum(lo_ - xs, 0.0).sum())
-
-        def grad(u: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            lo_, hi_ = _bounds(x)
-            xs = x[1:]
-            gx = np.zeros_like(x)
-            with np.errstate(invalid="ignore"):
-                up = np.where(np.isfinite(hi_), _pos_grad(xs - hi_, smooth), 0.0)
-                down = np.where(np.isfinite(lo_), _pos_grad(lo_ - xs, smooth), 0.0)
-            gx[1:] = up - down
-            return np.zeros_like(u), gx
-
-        return Target("state_violation", value, grad)
+        return Target(
+            "state_violation",
+            functools.partial(_violation_value, controller=controller, m=system.m),
+            functools.partial(_violation_grad, controller=controller, m=system.m, smooth=smooth),
+        )
     raise ValueError(f"`target` must be one of {TARGETS} or a pair (h, grad), got {target!r}")
+
+
+# -- the targets' functions: module level, so a Target (and an attack) pickles ------------
+def _float_of(h: Callable[[np.ndarray, np.ndarray], Any], u: np.ndarray, x: np.ndarray) -> float:
+    return float(h(u, x))
+
+
+def _max_u(u: np.ndarray, x: np.ndarray) -> float:
+    return float(u.max())
+
+
+def _max_u_grad(u: np.ndarray, x: np.ndarray, smooth: float | None) -> tuple:
+    return _max_grad(u, smooth), np.zeros_like(x)
+
+
+def _min_u(u: np.ndarray, x: np.ndarray) -> float:
+    return float((-u).max())
+
+
+def _min_u_grad(u: np.ndarray, x: np.ndarray, smooth: float | None) -> tuple:
+    return -_max_grad(-u, smooth), np.zeros_like(x)
+
+
+def _l1_u(u: np.ndarray, x: np.ndarray) -> float:
+    return float(np.abs(u).sum())
+
+
+def _l1_u_grad(u: np.ndarray, x: np.ndarray, smooth: float | None) -> tuple:
+    return _abs_grad(u, smooth), np.zeros_like(x)
+
+
+_SIMPLE = {
+    "max_u": (_max_u, _max_u_grad),
+    "min_u": (_min_u, _min_u_grad),
+    "l1_u": (_l1_u, _l1_u_grad),
+}
+
+
+def _cost_value(u: np.ndarray, x: np.ndarray, Q: np.ndarray, R: np.ndarray) -> float:
+    return float(np.einsum("ti,ij,tj->", x, Q, x) + np.einsum("ti,ij,tj->", u, R, u))
+
+
+def _cost_grad(u: np.ndarray, x: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tuple:
+    return 2.0 * u @ R, 2.0 * x @ Q
+
+
+def _state_bounds(controller: Any, x: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
+    b = controller_bounds(controller, x.shape[0] - 1, x.shape[1], m)
+    return b["x_min"], b["x_max"]
+
+
+def _violation_value(u: np.ndarray, x: np.ndarray, controller: Any, m: int) -> float:
+    lo_, hi_ = _state_bounds(controller, x, m)
+    xs = x[1:]
+    return float(np.maximum(xs - hi_, 0.0).sum() + np.maximum(lo_ - xs, 0.0).sum())
+
+
+def _violation_grad(
+    u: np.ndarray, x: np.ndarray, controller: Any, m: int, smooth: float | None
+) -> tuple[np.ndarray, np.ndarray]:
+    lo_, hi_ = _state_bounds(controller, x, m)
+    xs = x[1:]
+    gx = np.zeros_like(x)
+    with np.errstate(invalid="ignore"):
+        up = np.where(np.isfinite(hi_), _pos_grad(xs - hi_, smooth), 0.0)
+        down = np.where(np.isfinite(lo_), _pos_grad(lo_ - xs, smooth), 0.0)
+    gx[1:] = up - down
+    return np.zeros_like(u), gx
 
 
 def forecast_gradient(

@@ -39,7 +39,7 @@ handful of passes over the horizon per iteration (about 12 us per iteration at
 stage or iteration), so the kernels are re-entrant.
 
 The result's status is decided by `kkt_measure` (<= `KKT_OPTIMAL`). Multiplier
-conventions are those of `battery_adv_env.control._reference`.
+conventions are those of `battery_adv_env.control.reference`.
 """
 
 from __future__ import annotations

@@ -26,9 +26,9 @@ import numpy as np
 import scipy.linalg
 from numba import njit
 
-from battery_adv_env.control._reference import Bounds
 from battery_adv_env.control._riccati_ipm import _chol, _chol_solve, riccati_factor, riccati_solve
 from battery_adv_env.control.base import Plan
+from battery_adv_env.control.reference import Bounds
 from battery_adv_env.system import InputDrivenSystem
 
 __all__ = ["ActiveSet", "active_set_jacobian", "dense_jacobian", "identify_active_set"]

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from battery_adv_env._validation import check_positive_int
+from battery_adv_env._validation import as_finite_array, check_positive_int
 from battery_adv_env.system import InputDrivenSystem
 
 __all__ = ["Controller", "Plan"]
@@ -72,16 +72,45 @@ class Controller(ABC):
 
     @abstractmethod
     def plan(self, x0: Any, forecast: Any) -> Plan:
-        """Plan ``horizon`` steps from ``x0`` on ``forecast`` (shape ``(T, p)``)."""
+        """Plan ``horizon`` steps from ``x0`` on ``forecast`` (shape ``(T, p)``).
+
+        Raises:
+            ValueError: on bad input, including data that overflow float64 (the
+                cost of the uncontrolled trajectory is not finite): the error
+                names ``x0`` or ``forecast``. Numbers that fit float64 never raise
+                mid-episode; a solver in trouble reports it in ``Plan.status``.
+        """
 
     def jacobian(self, x0: Any, forecast: Any) -> np.ndarray:
         """Return ``d u* / d S_hat``, shape ``(T m, T p)``, at ``(x0, forecast)``."""
         raise NotImplementedError(f"{type(self).__name__} does not provide a jacobian")
 
     def _check_inputs(self, x0: Any, forecast: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Return validated copies of ``x0`` and ``forecast``.
+
+        Raises:
+            TypeError: if either is not an array of real numbers.
+            ValueError: on a wrong shape, a non-finite entry, or data so large
+                that the problem overflows float64 (see
+                `InputDrivenSystem.check_scale`).
+        """
         x0 = self.system.check_x0(x0)
         forecast = self.system.check_series(forecast, "forecast", horizon=self.horizon)
+        self.system.check_scale(x0, forecast, "forecast")
         return x0, forecast
+
+    def _check_objective(self, plan: Plan) -> Plan:
+        """Return ``plan`` if its numbers are finite, else raise the overflow error.
+
+        Raises:
+            ValueError: naming ``forecast`` when the plan or its cost overflowed float64.
+        """
+        if np.isfinite(plan.objective) and np.all(np.isfinite(plan.u)):
+            return plan
+        raise ValueError(
+            "`forecast` overflows float64: the planned cost is not finite "
+            f"(largest |x| {float(np.max(np.abs(plan.x))):.3g}); rescale the problem"
+        )
 
     def reset(self) -> None:
         """Forget the committed open-loop plan."""
@@ -99,13 +128,14 @@ class Controller(ABC):
         """
         try:
             state = observation["state"]
-            window = np.asarray(observation["forecast"], dtype=float)
+            raw_window = observation["forecast"]
             t = int(np.asarray(observation["time"]).reshape(-1)[0])
         except (KeyError, TypeError, IndexError) as exc:
             raise ValueError(
                 "`observation` must be a dict with 'state', 'forecast' and 'time', "
                 f"got {type(observation).__name__}"
             ) from exc
+        window = as_finite_array(raw_window, "observation['forecast']")
         if window.ndim == 1:
             window = window.reshape(-1, 1)
         if window.shape[0] < self.horizon:

@@ -97,7 +97,12 @@ class CvxpyController(Controller):
             raise ValueError(f"`{name}` must have shape in {sorted(shapes)}, got {leaf.shape}")
 
     def plan(self, x0: Any, forecast: Any) -> Plan:
-        """Solve the problem for ``x0`` and ``forecast`` (shape ``(T, p)``) with Clarabel."""
+        """Solve the problem for ``x0`` and ``forecast`` (shape ``(T, p)``) with Clarabel.
+
+        Raises:
+            ValueError: on a wrong shape, a non-finite entry or data that overflow
+                float64 (see `Controller.plan`).
+        """
         x0, forecast = self._check_inputs(x0, forecast)
         self.x0_param.value = x0.reshape(self.x0_param.shape)
         self.forecast_param.value = forecast.reshape(self.forecast_param.shape)
@@ -119,8 +124,8 @@ class CvxpyController(Controller):
             np.einsum("ti,ij,tj->", x, self.system.Q, x)
             + np.einsum("ti,ij,tj->", u, self.system.R, u)
         )
-        return Plan(
-            u=u, x=x, status=status, objective=objective, info={"solver_status": solver_msg}
+        return self._check_objective(
+            Plan(u=u, x=x, status=status, objective=objective, info={"solver_status": solver_msg})
         )
 
     def jacobian(self, x0: Any, forecast: Any) -> np.ndarray:

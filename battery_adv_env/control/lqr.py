@@ -37,7 +37,12 @@ class LQRController(Controller):
     """
 
     def plan(self, x0: Any, forecast: Any) -> Plan:
-        """Return the closed-form optimal plan for ``x0`` and ``forecast`` (shape ``(T, p)``)."""
+        """Return the closed-form optimal plan for ``x0`` and ``forecast`` (shape ``(T, p)``).
+
+        Raises:
+            ValueError: on a wrong shape, a non-finite entry or data that overflow
+                float64 (see `Controller.plan`).
+        """
         x0, forecast = self._check_inputs(x0, forecast)
         lifted = self.system.lift(self.horizon)
         u = -lifted.solve_K(lifted.k(x0, forecast.reshape(-1))).reshape(self.horizon, self.system.m)
@@ -46,7 +51,7 @@ class LQRController(Controller):
             np.einsum("ti,ij,tj->", x, self.system.Q, x)
             + np.einsum("ti,ij,tj->", u, self.system.R, u)
         )
-        return Plan(u=u, x=x, status="optimal", objective=objective, info={})
+        return self._check_objective(Plan(u=u, x=x, status="optimal", objective=objective, info={}))
 
     def jacobian(self, x0: Any, forecast: Any) -> np.ndarray:
         """Return ``d u* / d S_hat = -K^-1 L``, shape ``(T m, T p)`` (independent of the inputs)."""

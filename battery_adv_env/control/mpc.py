@@ -12,7 +12,7 @@ The problem, on the forecast ``S_hat`` (shape ``(T, p)``) from ``x0``::
 Riccati interior point method followed by an exact active-set polish
 (`battery_adv_env.control._riccati_ipm`); ``method="reference"`` solves the same
 problem with cvxpy + Clarabel (compiled once, DPP). Both report the multipliers
-in the conventions of `battery_adv_env.control._reference`.
+in the conventions of `battery_adv_env.control.reference`.
 """
 
 from __future__ import annotations
@@ -21,15 +21,15 @@ from typing import Any
 
 import numpy as np
 
-from battery_adv_env._validation import check_nonnegative
 from battery_adv_env.control import _riccati_ipm as ipm
-from battery_adv_env.control._reference import Bounds, ReferenceProblem
+from battery_adv_env.control._bounds import make_bounds
 from battery_adv_env.control._sensitivity import (
     active_set_jacobian,
     dense_jacobian,
     identify_active_set,
 )
 from battery_adv_env.control.base import Controller, Plan
+from battery_adv_env.control.reference import ReferenceProblem
 from battery_adv_env.system import InputDrivenSystem
 
 __all__ = ["MPCController", "warm_up"]
@@ -66,46 +66,6 @@ def warm_up() -> float:
         MPCController(system, 4, **kw).jacobian_with_plan(x0, S)
         MPCController(system, 4).plan(x0, S)
     return time.perf_counter() - start
-
-
-def _echo(value: Any) -> str:
-    text = np.array2string(np.asarray(value), threshold=6, edgeitems=2)
-    return text if len(text) <= 80 else text[:77] + "..."
-
-
-def _bound_array(value: Any, name: str, T: int, dim: int, lower: bool) -> np.ndarray:
-    """Return a bound as a new ``(T, dim)`` array (``None`` -> +-inf)."""
-    if value is None:
-        return np.full((T, dim), -np.inf if lower else np.inf)
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise TypeError(f"`{name}` must be numeric, got {_echo(value)}") from exc
-    if np.isnan(arr).any():
-        raise ValueError(f"`{name}` must not contain NaN, got {_echo(arr)}")
-    bad = np.inf if lower else -np.inf
-    if (arr == bad).any():
-        raise ValueError(
-            f"`{name}` must not contain {'+' if lower else '-'}inf "
-            f"(use {'-' if lower else '+'}inf or None for no bound), got {_echo(arr)}"
-        )
-    if arr.ndim == 0 or arr.shape == (dim,):
-        return np.ascontiguousarray(np.broadcast_to(arr, (T, dim)), dtype=float).copy()
-    if arr.shape == (T, dim):
-        return np.ascontiguousarray(arr, dtype=float)
-    if dim == 1 and arr.shape == (T,):
-        return arr.reshape(T, 1).copy()
-    raise ValueError(f"`{name}` must have shape ({dim},) or ({T}, {dim}), got shape {arr.shape}")
-
-
-def _check_order(lo: np.ndarray, hi: np.ndarray, lo_name: str, hi_name: str) -> None:
-    bad = np.argwhere(lo > hi)
-    if bad.size:
-        t, i = (int(v) for v in bad[0])
-        raise ValueError(
-            f"`{lo_name}` must be <= `{hi_name}` elementwise, got {lo_name}={float(lo[t, i])!r} > "
-            f"{hi_name}={float(hi[t, i])!r} at step {t}, entry {i}"
-        )
 
 
 class MPCController(Controller):
@@ -146,13 +106,22 @@ class MPCController(Controller):
     energy budget subject to the input box (the box is never violated), phase 2
     the cost ``J`` among plans of that least violation (cvxpy + Clarabel;
     closed form when only the energy budget is at fault). When the fast solver
-    does not converge, the reference solver decides.
+    does not converge, the reference solver decides. The cvxpy problems are
+    solved in scaled units (states by the magnitude of ``x0``, the forecast and
+    the state bounds; inputs by that of the input bounds and budget), so a
+    large forecast neither breaks Clarabel nor yields a false "infeasible";
+    without state bounds the problem is always feasible,
+    and a solver's "infeasible" report then ends as "inaccurate". Data that
+    overflow float64 (the uncontrolled cost ``J(0; S_hat, x0)`` is not finite)
+    raise ``ValueError`` naming ``forecast`` or ``x0``.
 
     ``info`` keys: "solver" ("riccati-ipm", "clarabel", "clarabel (fast solver
     did not converge)", "least-violation (...)"), "iterations", "kkt_residual"
     (NaN for an infeasible plan), "violation" (total violation of the state
     bounds and energy budget by the plan), "polished" (the fast solver's exact
-    active-set step succeeded), "note" (infeasible plans only) and
+    active-set step succeeded), "note" (infeasible plans only),
+    "least_violation" (how Clarabel found the least-violation plan: phase 2's
+    status and level slack, or "phase 1 only") and
     "multipliers" (``None`` for an infeasible plan), a dict with "u_lower",
     "u_upper", "energy_subgradient" (shape ``(T, m)``), "x_lower", "x_upper",
     "costate" (shape ``(T, n)``, for ``x_1 .. x_T``) and "energy" (float), such
@@ -191,20 +160,11 @@ class MPCController(Controller):
             raise TypeError(f"`method` must be a string, got {method!r}")
         if method not in _METHODS:
             raise ValueError(f"`method` must be one of {_METHODS}, got {method!r}")
-        T, n, m = self.horizon, system.n, system.m
-        u_lo = _bound_array(u_min, "u_min", T, m, lower=True)
-        u_hi = _bound_array(u_max, "u_max", T, m, lower=False)
-        _check_order(u_lo, u_hi, "u_min", "u_max")
-        x_lo = _bound_array(x_min, "x_min", T, n, lower=True)
-        x_hi = _bound_array(x_max, "x_max", T, n, lower=False)
-        _check_order(x_lo, x_hi, "x_min", "x_max")
-        energy = (
-            None if energy_budget is None else check_nonnegative(energy_budget, "energy_budget")
-        )
         self.method = method
-        self.bounds = Bounds(u_lo, u_hi, x_lo, x_hi, energy)
-        for arr in (u_lo, u_hi, x_lo, x_hi):
-            arr.setflags(write=False)
+        self.bounds = make_bounds(
+            self.horizon, system.n, system.m, u_min, u_max, x_min, x_max, energy_budget
+        )
+        energy = self.bounds.energy
         self._energy_infeasible = energy is not None and self.bounds.min_energy > energy
         self._ref: ReferenceProblem | None = None
         self._setup_fast()
@@ -256,6 +216,16 @@ class MPCController(Controller):
         self._trace = np.zeros((0, 6))
         self._opts = ipm.default_options()
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickle without the compiled cvxpy problems (Clarabel's solver objects do not pickle).
+
+        They are rebuilt on first use after unpickling, so a pickled controller
+        plans exactly as the original.
+        """
+        state = self.__dict__.copy()
+        state["_ref"] = None
+        return state
+
     def _reference(self) -> ReferenceProblem:
         if self._ref is None:
             self._ref = ReferenceProblem(self.system, self.horizon, self.bounds)
@@ -269,8 +239,12 @@ class MPCController(Controller):
             A `Plan`; see the class docstring for statuses and ``info``.
 
         Raises:
-            ValueError: if ``x0`` or ``forecast`` has a wrong shape or a non-finite entry.
+            ValueError: if ``x0`` or ``forecast`` has a wrong shape or a non-finite
+                entry, or the data overflow float64 (see `Controller.plan`).
         """
+        return self._check_objective(self._plan(x0, forecast))
+
+    def _plan(self, x0: Any, forecast: Any) -> Plan:
         if self.method == "fast" and not self._energy_infeasible:
             fast = self._fast_inputs(x0, forecast)
             if fast is not None:
@@ -303,7 +277,9 @@ class MPCController(Controller):
             return None
         if forecast.shape == (T, p) or (p == 1 and forecast.shape == (T,)):
             # fresh C-ordered writable copies: one kernel signature, inputs never aliased
-            return x0v, forecast.reshape(T, p).copy()
+            S = forecast.reshape(T, p).copy()
+            self.system.check_scale(x0v, S, "forecast")  # NaN / inf are left to the kernel
+            return x0v, S
         return None
 
     def _run_kernel(self, x0: np.ndarray, S: np.ndarray, max_iter: int = 60, trace=None) -> tuple:
@@ -347,8 +323,10 @@ class MPCController(Controller):
         solver = "clarabel" if fallback_from is None else "clarabel (fast solver did not converge)"
         if sol.status in ("optimal", "inaccurate"):
             return self._plan_from_multipliers(x0, S, sol.u, sol.multipliers, sol, solver)
-        if sol.status == "infeasible":
+        if sol.status == "infeasible" and self.bounds.has_state:
             return self._least_violation(x0, S, "the reference solver found the problem infeasible")
+        # without state bounds the problem is feasible (the box is not empty and the budget
+        # covers its least energy): an "infeasible" report is the solver's numerical failure
         # the reference failed too: keep the fast solver's point if it has one
         if fallback_from is not None and fallback_from[0] == ipm.CODE_INACCURATE:
             return self._plan_from_kernel(fallback_from, "inaccurate", "riccati-ipm (inaccurate)")
@@ -402,7 +380,9 @@ class MPCController(Controller):
         u, msg = self._reference().least_violation(x0, S)
         if u is None:
             return self._last_resort(x0, S, f"least-violation fallback failed: {msg}")
-        return self._finish_fallback(x0, S, u, "least-violation (clarabel)", note)
+        plan = self._finish_fallback(x0, S, u, "least-violation (clarabel)", note)
+        plan.info["least_violation"] = msg
+        return plan
 
     # -- sensitivity -----------------------------------------------------------------------
     def jacobian(self, x0: Any, forecast: Any) -> np.ndarray:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -61,6 +62,10 @@ def _read_header(path: Path) -> list[str]:
 def _check_columns(path: Path, header: list[str], region: str) -> str:
     """Return the value column name, or raise naming the expected and found columns."""
     column = f"{region}_MW"
+    repeated = sorted({h for h in header if header.count(h) > 1})
+    if repeated:
+        reason = f"duplicated column(s) {repeated} in the header {header}"
+        raise DataFormatError(path, 1, f"{reason} (expected `Datetime,{column}`)")
     if "Datetime" in header and column in header:
         return column
     found = [h for h in header if h.endswith("_MW")]
@@ -74,30 +79,47 @@ def _check_columns(path: Path, header: list[str], region: str) -> str:
 
 
 def _locate_field_count_error(path: Path, n_fields: int) -> tuple[int, str]:
-    """Find the first row whose field count differs from the header (slow path, errors only)."""
+    """Find the first row whose field count differs from the header (slow path, errors only).
+
+    Returns:
+        ``(line, reason)``, or ``(0, "")`` when every non-blank row has ``n_fields`` fields.
+    """
     with path.open(encoding=_ENCODING, newline="") as fh:
         reader = csv.reader(fh)
         next(reader)
         for row in reader:
             if row and len(row) != n_fields:
-                return reader.line_num, f"expected {n_fields} fields, found {len(row)}: {row!r}"
-    return 0, "the CSV could not be tokenized"
+                return reader.line_num, (
+                    f"the row has {len(row)} field{'s' if len(row) != 1 else ''} where "
+                    f"{n_fields} are expected: {row!r}"
+                )
+    return 0, ""
 
 
 def _read_rows(path: Path, header: list[str]) -> pd.DataFrame:
-    """Read all rows as strings (blank lines kept, so row ``i`` is file line ``i + 2``)."""
+    """Read all rows as strings (blank lines kept, so row ``i`` is file line ``i + 2``).
+
+    ``index_col=False`` keeps pandas from taking the first column as an index
+    when the first row has one field too many; that case, like any other row
+    with a wrong field count, is reported with its line number.
+    """
     try:
-        return pd.read_csv(
-            path,
-            dtype=str,
-            keep_default_na=False,
-            skip_blank_lines=False,
-            encoding=_ENCODING,
-            engine="c",
-        )
-    except pd.errors.ParserError as exc:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", pd.errors.ParserWarning)
+            return pd.read_csv(
+                path,
+                dtype=str,
+                keep_default_na=False,
+                skip_blank_lines=False,
+                index_col=False,
+                encoding=_ENCODING,
+                engine="c",
+            )
+    except (pd.errors.ParserError, pd.errors.ParserWarning) as exc:
         line, reason = _locate_field_count_error(path, len(header))
-        raise DataFormatError(path, line or None, reason) from exc
+        raise DataFormatError(
+            path, line or None, reason or "the CSV could not be tokenized"
+        ) from exc
     except UnicodeDecodeError as exc:
         raise DataFormatError(path, None, f"not UTF-8 text ({exc.reason})") from exc
 
@@ -123,7 +145,7 @@ def parse_pjm_file(path: Path, region: str) -> ParsedFile:
     """Parse ``path`` for ``region``: validate, sort, average duplicates, fill missing hours.
 
     Raises:
-        DataFormatError: on an empty file, missing columns, a row with the wrong
+        DataFormatError: on an empty file, missing or duplicated columns, a row with the wrong
             number of fields, an unparsable or off-the-hour timestamp, or an empty,
             non-numeric, NaN or infinite value; the message names the file and line.
     """
@@ -144,6 +166,10 @@ def parse_pjm_file(path: Path, region: str) -> ParsedFile:
     good = time_ok & on_hour & np.isfinite(values)
     if not good.all():
         i = int(np.flatnonzero(~good)[0])
+        # pandas pads a short row with empty fields: report its field count instead
+        line, reason = _locate_field_count_error(path, len(header))
+        if line and line <= i + 2:
+            raise DataFormatError(path, line, reason)
         reason = _row_problem(
             str(raw_times.iloc[i]), str(raw_values.iloc[i]), time_ok[i], on_hour[i]
         )

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import os
+import stat
 import sys
 from pathlib import Path
 
-__all__ = ["ENV_VAR", "as_path", "cache_dir", "data_dir", "default_source"]
+from battery_adv_env.data._errors import DataFormatError
+
+__all__ = ["ENV_VAR", "as_path", "cache_dir", "check_not_special", "data_dir", "default_source"]
 
 ENV_VAR = "BATTERY_ADV_DATA"
 """Environment variable naming the directory that holds the Kaggle CSV files."""
@@ -72,6 +75,8 @@ def data_dir(path: str | os.PathLike[str] | None = None) -> Path:
 
     Raises:
         TypeError: if ``path`` is not a string or path-like object.
+        DataFormatError: if ``path`` exists but is neither a regular file nor a
+            directory (a device such as ``/dev/zero``, a FIFO, a socket).
 
     Example:
         >>> import tempfile
@@ -81,8 +86,45 @@ def data_dir(path: str | os.PathLike[str] | None = None) -> Path:
     """
     if path is None:
         return default_source()[0]
-    p = as_path(path, "path")
+    p = check_not_special(as_path(path, "path"))
     return p.parent if p.is_file() else p
+
+
+_KINDS = (
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISFIFO, "a FIFO"),
+    (stat.S_ISSOCK, "a socket"),
+)
+
+
+def check_not_special(path: Path) -> Path:
+    """Return ``path`` unless it exists and is neither a regular file nor a directory.
+
+    Raises:
+        DataFormatError: naming the path and its kind, e.g. for ``/dev/zero``.
+
+    Example:
+        >>> check_not_special(Path("/no/such/file")).as_posix()
+        '/no/such/file'
+        >>> try:
+        ...     check_not_special(Path("/dev/null"))
+        ... except ValueError as exc:
+        ...     print(str(exc)[:50])
+        bad PJM file /dev/null: not a regular file (a char
+    """
+    try:
+        mode = path.stat().st_mode
+    except OSError:
+        return path  # absent (or unreadable): the caller reports it
+    if stat.S_ISREG(mode) or stat.S_ISDIR(mode):
+        return path
+    kind = next((name for test, name in _KINDS if test(mode)), "a special file")
+    raise DataFormatError(
+        path,
+        None,
+        f"not a regular file ({kind}); expected a CSV file or a directory holding the CSV files",
+    )
 
 
 def as_path(value: object, name: str) -> Path:

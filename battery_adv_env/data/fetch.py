@@ -6,8 +6,10 @@ source of truth for the file contents: the table published with the data set's
 README (the paper's results depend on these exact bytes).
 
 Command line: the lead's CLI calls ``add_data_commands(subparsers)``, which adds
-``data fetch [--dest DIR] [--force]``, ``data verify [DIR]`` and ``data path``;
-every leaf sets ``func``, a handler ``func(args) -> int`` (the exit status).
+``data fetch [--dest DIR] [--force]``, ``data verify [DIR | FILE]`` and ``data path``;
+every leaf sets ``func``, a handler ``func(args) -> int`` (the exit status: 1
+when ``verify`` finds a missing or mismatching file). Errors are raised as typed
+exceptions, which the CLI prints as one line (exit status 2).
 ``data_main(argv)`` runs the same commands standalone.
 """
 
@@ -27,7 +29,13 @@ from types import MappingProxyType, ModuleType
 from typing import Any
 
 from battery_adv_env.data._errors import ChecksumError, DataNotFoundError
-from battery_adv_env.data._paths import ENV_VAR, as_path, data_dir, default_source
+from battery_adv_env.data._paths import (
+    ENV_VAR,
+    as_path,
+    check_not_special,
+    data_dir,
+    default_source,
+)
 
 __all__ = [
     "EXPECTED_SHA256",
@@ -92,7 +100,7 @@ def sha256_file(path: str | os.PathLike[str]) -> str:
 
 
 def _check_directory(directory: Any, name: str) -> Path:
-    path = as_path(directory, name)
+    path = check_not_special(as_path(directory, name))
     if not path.is_dir():
         raise DataNotFoundError(
             f"`{name}` {str(directory)!r} is not a directory (resolved to {path})"
@@ -100,30 +108,57 @@ def _check_directory(directory: Any, name: str) -> Path:
     return path
 
 
+def _check_target(directory: Any) -> Path:
+    """Return the data directory or data file to verify, rejecting anything else."""
+    path = check_not_special(as_path(directory, "directory"))
+    if path.is_file():
+        if path.name not in EXPECTED_SHA256:
+            raise ValueError(
+                f"`directory` {str(directory)!r} is a file without a published sha256: "
+                f"its name {path.name!r} must be one of {sorted(EXPECTED_SHA256)}"
+            )
+        return path
+    if not path.is_dir():
+        raise DataNotFoundError(
+            f"`directory` {str(directory)!r} is neither a directory nor a data file "
+            f"(resolved to {path})"
+        )
+    return path
+
+
 def verify(directory: str | os.PathLike[str]) -> dict[str, bool]:
-    """Check every file of ``EXPECTED_SHA256`` in ``directory``.
+    """Check the sha256 of every file of ``EXPECTED_SHA256`` in ``directory``, or of one file.
 
     Args:
-        directory: the data directory.
+        directory: the data directory, or one data file (its name must be a key
+            of ``EXPECTED_SHA256``, e.g. ``AEP_hourly.csv``).
 
     Returns:
-        ``{file name: True if the file exists and its sha256 matches}``, for every
-        file of ``EXPECTED_SHA256`` in table order.
+        ``{file name: True if the file exists and its sha256 matches}``: for a
+        directory, every file of ``EXPECTED_SHA256`` in table order; for a file,
+        that file only.
 
     Raises:
         TypeError: if ``directory`` is not path-like.
-        DataNotFoundError: if ``directory`` is not a directory.
+        DataNotFoundError: if ``directory`` is neither a directory nor a file.
+        DataFormatError: if it is a device, FIFO or socket (e.g. ``/dev/zero``).
+        ValueError: if it is a file whose name has no published sha256.
 
     Example:
-        >>> import tempfile
+        >>> import pathlib, tempfile
         >>> with tempfile.TemporaryDirectory() as tmp:
         ...     result = verify(tmp)
-        >>> len(result), any(result.values())
-        (13, False)
+        ...     csv = pathlib.Path(tmp) / "AEP_hourly.csv"
+        ...     _ = csv.write_text("Datetime,AEP_MW")
+        ...     one = verify(csv)
+        >>> len(result), any(result.values()), one
+        (13, False, {'AEP_hourly.csv': False})
     """
-    root = _check_directory(directory, "directory")
+    target = _check_target(directory)
+    if target.is_file():
+        return {target.name: sha256_file(target) == EXPECTED_SHA256[target.name]}
     return {
-        name: (root / name).is_file() and sha256_file(root / name) == expected
+        name: (target / name).is_file() and sha256_file(target / name) == expected
         for name, expected in EXPECTED_SHA256.items()
     }
 
@@ -178,7 +213,8 @@ def fetch(dest: str | os.PathLike[str] | None = None, *, force: bool = False) ->
     Raises:
         ImportError: if kagglehub is not installed (install the ``fetch`` extra).
         TypeError: if ``dest`` is not path-like or ``force`` is not a bool.
-        DataNotFoundError: if the download lacks some of the expected files.
+        DataNotFoundError: if ``dest`` exists but is not a directory, or the
+            download lacks some of the expected files.
         ChecksumError: if a downloaded file's sha256 differs from ``EXPECTED_SHA256``.
 
     Example:
@@ -189,6 +225,8 @@ def fetch(dest: str | os.PathLike[str] | None = None, *, force: bool = False) ->
     if not isinstance(force, bool):
         raise TypeError(f"`force` must be a bool, got {force!r}")
     target = default_source()[0] if dest is None else as_path(dest, "dest")
+    if check_not_special(target).exists() and not target.is_dir():
+        raise DataNotFoundError(f"`dest` {str(dest)!r} is not a directory (resolved to {target})")
     if not force and target.is_dir() and all(verify(target).values()):
         return target
     kagglehub = _import_kagglehub()
@@ -228,32 +266,24 @@ def fetch(dest: str | os.PathLike[str] | None = None, *, force: bool = False) ->
 
 
 def _cmd_fetch(args: argparse.Namespace) -> int:
-    try:
-        where = fetch(args.dest, force=args.force)
-    except (ImportError, ChecksumError, DataNotFoundError, OSError) as exc:
-        sys.stderr.write(f"error: {exc}\n")
-        return 1
-    sys.stdout.write(f"{where}\n")
+    sys.stdout.write(f"{fetch(args.dest, force=args.force)}\n")
     return 0
 
 
 def _cmd_verify(args: argparse.Namespace) -> int:
-    directory = data_dir(args.directory)
-    try:
-        result = verify(directory)
-    except DataNotFoundError as exc:
-        sys.stderr.write(f"error: {exc}\n")
-        return 1
+    target = data_dir() if args.directory is None else args.directory
+    result = verify(target)
+    where = as_path(target, "directory")
+    directory = where.parent if where.is_file() else where
     for name, ok in result.items():
         status = "ok" if ok else ("MISMATCH" if (directory / name).is_file() else "missing")
         sys.stdout.write(f"{status:<9}{name}\n")
     bad = sum(not ok for ok in result.values())
     if bad:
-        sys.stdout.write(
-            f"{directory}: {bad} of {len(result)} files missing or with a wrong sha256\n"
-        )
+        sys.stdout.write(f"{where}: {bad} of {len(result)} files missing or with a wrong sha256\n")
         return 1
-    sys.stdout.write(f"{directory}: all {len(result)} files verified\n")
+    what = f"all {len(result)} files" if len(result) > 1 else "sha256"
+    sys.stdout.write(f"{where}: {what} verified\n")
     return 0
 
 
@@ -286,14 +316,14 @@ def _add_leaves(sub: argparse._SubParsersAction) -> None:
     )
     fetch_p.set_defaults(func=_cmd_fetch)
 
-    verify_p = sub.add_parser("verify", help="check the sha256 of every data file")
+    verify_p = sub.add_parser("verify", help="check the sha256 of every data file (or of one file)")
     verify_p.add_argument(
         "directory",
         nargs="?",
         type=Path,
         default=None,
-        metavar="DIR",
-        help="data directory (default: the one `data path` prints)",
+        metavar="PATH",
+        help="data directory, or one data file (default: the directory `data path` prints)",
     )
     verify_p.set_defaults(func=_cmd_verify)
 
@@ -335,7 +365,9 @@ def data_main(argv: Sequence[str] | None = None) -> int:
         argv: e.g. ``["verify", "/path/to/pjm"]``; defaults to ``sys.argv[1:]``.
 
     Returns:
-        The exit status: 0 on success, 1 on failure.
+        The exit status: 0 on success, 1 when ``verify`` finds a missing or
+        mismatching file, 2 on an error, printed as one line
+        ``battery-adv data CMD: error: ...`` on stderr (as the ``battery-adv`` CLI does).
 
     Example:
         >>> import contextlib, io
@@ -351,4 +383,9 @@ def data_main(argv: Sequence[str] | None = None) -> int:
         parser.add_subparsers(dest="data_command", required=True, metavar="{fetch,verify,path}")
     )
     args = parser.parse_args(argv)
-    return int(args.func(args))
+    try:
+        return int(args.func(args))
+    except Exception as exc:
+        message = " ".join(str(exc).split()) or type(exc).__name__
+        sys.stderr.write(f"{parser.prog} {args.data_command}: error: {message}\n")
+        return 2

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import functools
 import os
-import warnings
 from pathlib import Path
 from typing import Any
 
@@ -35,8 +34,16 @@ import pandas as pd
 
 from battery_adv_env._validation import check_positive_int
 from battery_adv_env.data._errors import DataNotFoundError
-from battery_adv_env.data._parse import HOUR_NS, ParsedFile, parse_pjm_file
-from battery_adv_env.data._paths import ENV_VAR, as_path, cache_dir, default_source
+from battery_adv_env.data._parse import ParsedFile, parse_pjm_file
+from battery_adv_env.data._paths import (
+    ENV_VAR,
+    as_path,
+    cache_dir,
+    check_not_special,
+    default_source,
+)
+from battery_adv_env.data._series import check_hourly, check_series
+from battery_adv_env.data.outliers import flag_outliers
 
 __all__ = [
     "PAPER_PJM_HOURS",
@@ -127,7 +134,7 @@ def _resolve_file(region: str, path: Any) -> Path:
         f"then the user cache dir {cache_dir()}."
     )
     if path is not None:
-        p = as_path(path, "path")
+        p = check_not_special(as_path(path, "path"))
         if p.is_file():
             return p
         if p.is_dir():
@@ -137,7 +144,7 @@ def _resolve_file(region: str, path: Any) -> Path:
     else:
         directory, source = default_source()
         file = directory / name
-    if not file.is_file():
+    if not check_not_special(file).is_file():
         raise DataNotFoundError(
             f"PJM data for region {region!r} not found: looked for {file} (from {source}). "
             f"{order} {how}"
@@ -201,8 +208,10 @@ def load_pjm(region: str = "AEP", path: Any = None, *, units: str = "GW") -> pd.
         ValueError: if ``region`` or ``units`` is not one of the accepted values.
         DataNotFoundError: if the file is not found; the message says where the lookup
             went and how to get the data.
-        DataFormatError: if the file is malformed (empty, missing columns, bad
-            timestamp or value); the message names the file and the 1-based line.
+        DataFormatError: if the file is not a regular file (e.g. ``/dev/zero``) or
+            is malformed (empty, missing or duplicated columns, a row with a wrong
+            number of fields, a bad timestamp or value); the message names the file
+            and the 1-based line.
 
     Example:
         >>> import pathlib, tempfile
@@ -244,25 +253,6 @@ def load_pjm(region: str = "AEP", path: Any = None, *, units: str = "GW") -> pd.
     return series
 
 
-def _check_series(series: Any) -> pd.Series:
-    if not isinstance(series, pd.Series):
-        raise TypeError(f"`series` must be a pandas Series, got {type(series).__name__}")
-    return series
-
-
-def _check_hourly(series: pd.Series) -> pd.DatetimeIndex:
-    index = series.index
-    if not isinstance(index, pd.DatetimeIndex):
-        raise TypeError(f"`series` must have a DatetimeIndex, got {type(index).__name__}")
-    steps = np.diff(index.asi8) if len(index) > 1 else np.zeros(0, dtype=np.int64)
-    unit_ns = {"s": 10**9, "ms": 10**6, "us": 10**3, "ns": 1}[index.unit]
-    if np.any(steps * unit_ns != HOUR_NS):
-        raise ValueError(
-            "`series` must be on a complete hourly grid (use load_pjm), got irregular steps"
-        )
-    return index
-
-
 def pjm_window(series: pd.Series, start: Any, hours: int) -> np.ndarray:
     """Return ``hours`` consecutive values of ``series`` from ``start``.
 
@@ -290,7 +280,7 @@ def pjm_window(series: pd.Series, start: Any, hours: int) -> np.ndarray:
         >>> pjm_window(s, 24, 3).tolist()
         [24.0, 25.0, 26.0]
     """
-    series = _check_series(series)
+    series = check_series(series)
     hours = check_positive_int(hours, "hours")
     if isinstance(start, bool):
         raise TypeError(f"`start` must be a timestamp or an integer position, got {start!r}")
@@ -323,7 +313,7 @@ def pjm_window(series: pd.Series, start: Any, hours: int) -> np.ndarray:
         )
     window = series.iloc[pos : pos + hours]
     if isinstance(window.index, pd.DatetimeIndex):
-        _check_hourly(window)
+        check_hourly(window)
     return np.array(window.to_numpy(dtype=np.float64), dtype=np.float64)
 
 
@@ -354,65 +344,3 @@ def paper_pjm_windows(series: pd.Series | None = None, *, path: Any = None) -> l
     if series is None:
         series = load_pjm(PAPER_PJM_REGION, path, units="GW")
     return [pjm_window(series, start, PAPER_PJM_HOURS) for start in PAPER_PJM_STARTS]
-
-
-def flag_outliers(series: pd.Series, *, ratio: float = 0.5, days: int = 3) -> pd.Series:
-    """Flag values far from the same hour on the neighbouring days.
-
-    A value ``x_t`` is flagged when ``x_t < ratio * ref_t`` or ``x_t > ref_t / ratio``,
-    where ``ref_t`` is the median of the values at the same hour on the ``days``
-    days before and the ``days`` days after (fewer at the ends; never flagged
-    without any neighbour). With the defaults, on the Kaggle files this flags the
-    outliers listed in the data README (e.g. FE 2011-06-01 01:00, PJMW
-    2003-05-29 00:00, DOM 2009-12-12 00:00, DEOK 2018-04-22..24, EKPC 2013-09-29)
-    and a few genuine events (e.g. DAYTON on 2008-09-14, a wind storm). Nothing is
-    changed: inspect the flags and decide.
-
-    Args:
-        series: hourly series on a complete grid (as from ``load_pjm``).
-        ratio: threshold in ``(0, 1)``.
-        days: number of days on each side, ``>= 1``.
-
-    Returns:
-        A boolean Series with the index of ``series``, True where flagged.
-
-    Raises:
-        TypeError: if ``series`` is not a Series with a DatetimeIndex, or ``ratio``
-            is not a real number.
-        ValueError: if the index is not a complete hourly grid, or ``ratio`` is
-            outside ``(0, 1)``.
-
-    Example:
-        >>> idx = pd.date_range("2015-01-01", periods=24 * 7, freq="h")
-        >>> s = pd.Series(10.0 + np.sin(np.arange(24 * 7) * np.pi / 12), index=idx)
-        >>> s.iloc[80] = 0.0
-        >>> flags = flag_outliers(s)
-        >>> flags[flags].index.tolist()
-        [Timestamp('2015-01-04 08:00:00')]
-    """
-    series = _check_series(series)
-    _check_hourly(series)
-    if isinstance(ratio, bool) or not isinstance(ratio, (int, float, np.floating, np.integer)):
-        raise TypeError(f"`ratio` must be a real number, got {ratio!r}")
-    if not 0.0 < float(ratio) < 1.0:
-        raise ValueError(f"`ratio` must be in (0, 1), got {ratio!r}")
-    days = check_positive_int(days, "days")
-    x = series.to_numpy(dtype=np.float64)
-    n = len(x)
-    neighbours = np.full((n, 2 * days), np.nan)
-    for j, lag in enumerate(
-        [-24 * d for d in range(1, days + 1)] + [24 * d for d in range(1, days + 1)]
-    ):
-        if abs(lag) >= n:
-            continue
-        if lag > 0:
-            neighbours[:-lag, j] = x[lag:]
-        else:
-            neighbours[-lag:, j] = x[:lag]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows: no neighbour
-        ref = np.nanmedian(neighbours, axis=1)
-    with np.errstate(invalid="ignore"):
-        flagged = (x < ratio * ref) | (x * ratio > ref)
-    flagged &= np.isfinite(ref)
-    return pd.Series(flagged, index=series.index.copy(), name=series.name)

@@ -8,7 +8,12 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from battery_adv_env._validation import check_nonnegative, check_positive_int
+from battery_adv_env._validation import (
+    as_real_array,
+    check_nonnegative,
+    check_positive_int,
+    check_seed,
+)
 from battery_adv_env.envs.demand import DemandSource, resolve_demand
 from battery_adv_env.system import InputDrivenSystem
 
@@ -23,10 +28,11 @@ def _as_bound(value: Any, name: str, dim: int, *, lower: bool) -> np.ndarray:
     A lower bound may be ``-inf`` and an upper bound ``+inf``, never the reverse.
     """
     try:
-        arr = np.array(value, dtype=np.float64, copy=True)
-    except (TypeError, ValueError) as exc:
+        arr = as_real_array(value, name)
+    except TypeError as exc:
         raise TypeError(
-            f"`{name}` must be a number or an array of shape ({dim},), got {value!r}"
+            f"`{name}` must be a number or an array of shape ({dim},), got {value!r} "
+            "(real numbers: not bool, complex or str)"
         ) from exc
     if arr.ndim == 0:
         arr = np.full(dim, float(arr))
@@ -303,11 +309,11 @@ class BatteryStorageEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         else:
             out = self.forecaster(window, t, self.np_random)
         try:
-            arr = np.array(out, dtype=np.float64, copy=True)
-        except (TypeError, ValueError) as exc:
+            arr = as_real_array(out, "forecaster output")
+        except TypeError as exc:
             raise TypeError(
                 f"`forecaster` must return a numeric array of shape ({H}, {p}), "
-                f"got {type(out).__name__} at t={t}"
+                f"got {type(out).__name__} at t={t} (real numbers: not bool, complex or str)"
             ) from exc
         if arr.ndim == 1 and p == 1:
             arr = arr.reshape(-1, 1)
@@ -330,9 +336,12 @@ class BatteryStorageEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     def _check_action(self, action: Any) -> np.ndarray:
         m = self.system.m
         try:
-            arr = np.array(action, dtype=np.float64, copy=True)
-        except (TypeError, ValueError) as exc:
-            raise TypeError(f"`action` must be numeric with shape ({m},), got {action!r}") from exc
+            arr = as_real_array(action, "action")
+        except TypeError as exc:
+            raise TypeError(
+                f"`action` must be numeric with shape ({m},), got {action!r} "
+                "(real numbers: not bool, complex or str)"
+            ) from exc
         if arr.shape != (m,) and not (m == 1 and arr.shape == ()):
             raise ValueError(f"`action` must have shape ({m},), got shape {arr.shape}")
         if not np.all(np.isfinite(arr)):
@@ -362,11 +371,12 @@ class BatteryStorageEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             for indexed series, "window_start".
 
         Raises:
-            TypeError: if ``options`` is not a dict or "window" has a wrong type.
-            ValueError: on unknown option keys, a window outside the data or a
-                bad "x0".
+            TypeError: if ``seed`` is not an integer or None, ``options`` is not
+                a dict or "window" has a wrong type.
+            ValueError: on a negative ``seed``, unknown option keys, a window
+                outside the data or a bad "x0".
         """
-        super().reset(seed=seed)
+        super().reset(seed=check_seed(seed))
         options = {} if options is None else options
         if not isinstance(options, dict):
             raise TypeError(f"`options` must be a dict or None, got {type(options).__name__}")
@@ -460,7 +470,14 @@ class BatteryStorageEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             episode_length=self.episode_length,
             u_min=self.u_min,
             u_max=self.u_max,
+            **self._render_units(),
         )
+
+    def _render_units(self) -> dict[str, str]:
+        """Return the render frame's axis units: hours and GW for PJM demand."""
+        if str(self.demand_source.label).startswith("pjm"):
+            return {"time_unit": "h", "demand_unit": "GW"}
+        return {}
 
     def __repr__(self) -> str:
         return (

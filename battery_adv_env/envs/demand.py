@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from battery_adv_env._validation import as_time_major
+from battery_adv_env._validation import as_real_array, as_time_major
 
 __all__ = ["ArimaDemand", "DemandSource", "SeriesDemand", "resolve_demand"]
 
@@ -286,10 +286,11 @@ def _from_pandas(obj: Any, name: str, p: int, label: str) -> SeriesDemand:
     if not isinstance(obj, (pd.Series, pd.DataFrame)):
         raise TypeError(f"`{name}` must be a pandas Series or DataFrame, got {type(obj).__name__}")
     try:
-        values = obj.to_numpy(dtype=np.float64, copy=True)
-    except (TypeError, ValueError) as exc:
+        values = as_real_array(obj.to_numpy(copy=True), name)
+    except TypeError as exc:
         raise TypeError(
-            f"`{name}` must hold numbers, got dtypes {list(np.atleast_1d(obj.dtypes))}"
+            f"`{name}` must hold numbers (real: not bool, complex or str), "
+            f"got dtypes {list(np.atleast_1d(obj.dtypes))}"
         ) from exc
     if values.ndim == 1:
         values = values.reshape(-1, 1)

@@ -6,7 +6,7 @@ forecast window it observes, and the `ForecastAttack` wrapper tampers with
 every window (the attack's full budget per window). The real demand drives
 the battery; the episode's cost is ``J`` of Eq. (2) of the applied actions on
 the real demand, ``x_0' Q x_0`` plus the stage costs. Rows have the columns of
-`battery_adv_env.evaluation.evaluate.COLUMNS` with ``setting="closed_loop"``;
+`battery_adv_env.evaluation.engine.COLUMNS` with ``setting="closed_loop"``;
 ``size`` is the largest per-window perturbation and ``status`` /
 ``plan_status`` list the distinct statuses met (joined by "|").
 """
@@ -21,21 +21,22 @@ import numpy as np
 import pandas as pd
 
 from battery_adv_env._validation import check_positive_int
-from battery_adv_env.evaluation.evaluate import (
-    AttackContext,
-    AttackSpec,
+from battery_adv_env.evaluation.engine import (
     ControllerSpec,
-    _as_values,
-    _check_deltas,
-    _check_jobs,
-    _chunks,
-    _controller_spec,
-    _paper_system,
-    _row_seed,
-    get_attack,
+    as_series_values,
+    check_available,
+    check_deltas,
+    check_jobs,
+    check_seed,
+    chunks,
+    controller_spec,
+    paper_system,
+    resolve_attacks,
+    row_seed,
     run_tasks,
     tidy_frame,
 )
+from battery_adv_env.evaluation.registry import AttackContext, AttackSpec
 from battery_adv_env.system import InputDrivenSystem
 
 __all__ = ["closed_loop_evaluate", "run_episode"]
@@ -213,7 +214,7 @@ def _run_closed(task: _ClosedTask) -> list[dict[str, Any]]:
         for spec in task.attacks:
             method = task.options.get("method", "fgsm") if spec.method is None else spec.method
             for j, delta in enumerate(task.deltas):
-                seed = _row_seed(task.seed, int(task.index[r]), j, spec.name)
+                seed = row_seed(task.seed, int(task.index[r]), j, spec.name)
                 ctx = AttackContext(ctrl, ctrl.system, delta, task.norm, seed, task.options)
                 ep = episode(r, spec.factory(ctx))
                 emit(r, spec.name, task.norm, method, delta, ep, clean["cost"])
@@ -242,6 +243,7 @@ def closed_loop_evaluate(
     chunk_size: int | None = None,
     keep_arrays: bool = False,
     progress: bool | str = False,
+    allow_import: bool = False,
 ) -> pd.DataFrame:
     """Run receding-horizon episodes on every series, clean and under every attack and budget.
 
@@ -251,7 +253,8 @@ def closed_loop_evaluate(
         attacks: attack names or `AttackSpec` objects (see `evaluate`); each
             is built once per series and budget and attacks every window.
         deltas: the per-window budgets.
-        controller: "mpc" (default), "lqr" or a `Controller` (its horizon is the window).
+        controller: "mpc" (default), "lqr", "robust_mpc" or a `Controller` (its
+            horizon is the window).
         controller_options: keyword arguments of the controller; for "mpc" its
             ``u_min`` / ``u_max`` are also the env's power limits.
         horizon: the planning horizon / forecast window ``H`` (default ``L``).
@@ -270,13 +273,16 @@ def closed_loop_evaluate(
         keep_arrays: add the ``forecast`` (the real demand, shape ``(L, p)``: every
             window is attacked anew) and ``u`` (the applied actions) columns.
         progress: show a tqdm bar on stderr (a string: the bar's label).
+        allow_import: let ``attacks`` hold ``"module:callable"`` names (False by
+            default: importing runs code; see `get_attack`).
 
     Returns:
-        A tidy DataFrame with the columns of `evaluate` and ``setting="closed_loop"``.
+        A tidy DataFrame with the columns of `evaluate` and ``setting="closed_loop"``;
+        ``attrs["skipped"]`` lists the attacks left out for the victim (see `evaluate`).
 
     Raises:
         TypeError: on a wrong type for an argument.
-        ValueError: on a bad shape, attack, norm or budget.
+        ValueError: on a bad shape, attack, norm, budget, seed or ``n_jobs``.
 
     Example:
         >>> import numpy as np
@@ -288,31 +294,35 @@ def closed_loop_evaluate(
     """
     from battery_adv_env.attacks.base import check_norm
 
-    system = _paper_system() if system is None else system
+    system = paper_system() if system is None else system
     if not isinstance(system, InputDrivenSystem):
         raise TypeError(f"`system` must be an InputDrivenSystem, got {type(system).__name__}")
-    name, values, ids = _as_values(series, system.p)
+    name, values, ids = as_series_values(series, system.p)
     dataset = dataset or name
     L = values.shape[1]
     H = L if horizon is None else check_positive_int(horizon, "horizon")
-    if isinstance(attacks, (str, AttackSpec)):
-        attacks = [attacks]
-    specs = tuple(get_attack(a) for a in attacks if a != "original")
+    specs = resolve_attacks(attacks, allow_import=allow_import)
     options = {
         "method": method,
         "steps": check_positive_int(steps, "steps"),
         **dict(attack_options or {}),
     }
     if isinstance(controller, str):
-        ctrl_spec = _controller_spec(controller, system, H, controller_options)
+        ctrl_spec = controller_spec(controller, system, H, controller_options)
     else:
-        ctrl_spec = _controller_spec(controller, system, controller.horizon, controller_options)
+        ctrl_spec = controller_spec(controller, system, controller.horizon, controller_options)
     opts = dict(controller_options or {})
     u_min = opts.get("u_min", -np.inf) if opts.get("u_min") is not None else -np.inf
     u_max = opts.get("u_max", np.inf) if opts.get("u_max") is not None else np.inf
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise TypeError(f"`seed` must be an integer, got {seed!r}")
-    _check_jobs(n_jobs)
+    seed = check_seed(seed)
+    n_jobs = check_jobs(n_jobs)
+    deltas = check_deltas(deltas)
+    norm = check_norm(norm)
+    specs, skipped = check_available(
+        specs,
+        ctrl_spec,
+        lambda ctrl: AttackContext(ctrl, ctrl.system, deltas[0], norm, seed, options),
+    )
     tasks = [
         _ClosedTask(
             idx,
@@ -320,18 +330,18 @@ def closed_loop_evaluate(
             tuple(ids[i] for i in idx),
             ctrl_spec,
             specs,
-            _check_deltas(deltas),
+            deltas,
             system.check_x0(x0),
-            check_norm(norm),
+            norm,
             options,
-            int(seed),
+            seed,
             dataset,
             episode_length,
             u_min,
             u_max,
             bool(keep_arrays),
         )
-        for idx in _chunks(values.shape[0], chunk_size)
+        for idx in chunks(values.shape[0], chunk_size)
     ]
     results = run_tasks(
         _run_closed,
@@ -341,4 +351,6 @@ def closed_loop_evaluate(
         progress=bool(progress),
         desc=progress if isinstance(progress, str) else "closed loop",
     )
-    return tidy_frame(results, specs, keep_arrays)
+    frame = tidy_frame(results, specs, keep_arrays)
+    frame.attrs["skipped"] = skipped
+    return frame

@@ -6,7 +6,14 @@ overlaid under each attack at each budget, then box plots across the series
 annotated with the paired Wilcoxon p-values of each attack against Random.
 Every attack of the frame gets a series and a box, so extra attacks (e.g. a
 learned one) appear without code changes. Drawn with matplotlib's object API
-on an Agg canvas (no display, no global pyplot state).
+on an Agg canvas (no display, no global pyplot state); `draw_cost_figure` and
+`draw_constraint_figure` return the `Figure` itself.
+
+Readability: every axis is labelled with its unit (hours or dates on the time
+axes, GW for PJM demand and power; the ARIMA series are unitless), the one
+legend sits above the panels, the p-values are written above their axes (never
+on the data), and a box whose quartiles coincide (zero spread) is drawn as a
+diamond so that it stays visible.
 """
 
 from __future__ import annotations
@@ -19,19 +26,19 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-__all__ = ["constraint_figure", "cost_figure"]
+from battery_adv_env.evaluation.panels import (
+    DATASET_LABELS,
+    STYLES,
+    box_panel,
+    figure_legend,
+    new_figure,
+    save_figure,
+    style_time_axis,
+    time_axis,
+    unit_of,
+)
 
-_LABELS = {"arima": "ARIMA", "pjm": "PJM electricity"}
-_STYLES = ["-", "--", "-.", ":", (0, (3, 1, 1, 1)), (0, (5, 2))]
-
-
-def _label(attack: str) -> str:
-    from battery_adv_env.evaluation.evaluate import ATTACKS
-
-    if attack == "original":
-        return "Original"
-    spec = ATTACKS.get(attack)
-    return spec.label if spec is not None else attack
+__all__ = ["constraint_figure", "cost_figure", "draw_constraint_figure", "draw_cost_figure"]
 
 
 def _check(frame: Any, controller: str, setting: str) -> pd.DataFrame:
@@ -72,65 +79,55 @@ def _series_rows(part: pd.DataFrame, example: int, attacks: list[str], delta: fl
     return out
 
 
-def _boxes(
-    ax: Any,
-    part: pd.DataFrame,
-    attacks: list[str],
-    deltas: list[float],
-    metric: str,
-    pvals: Mapping,
+def draw_cost_figure(
+    frame: pd.DataFrame,
     *,
-    log: bool,
-    colors: list,
-) -> None:
-    """Draw one box per attack and delta (one `boxplot` call for all), with p-value labels."""
-    width = 0.8 / len(attacks)
-    orig = part[part["attack"] == "original"].sort_values("series")[metric].to_numpy(float)
-    data, positions, face, labels = [], [], [], []
-    for i, delta in enumerate(deltas):
-        for k, attack in enumerate(attacks):
-            if attack == "original":
-                vals = orig
-            else:
-                sel = part[(part["attack"] == attack) & (part["delta"] == delta)]
-                vals = sel.sort_values("series")[metric].to_numpy(float)
-            if vals.size == 0:
-                continue
-            pos = i + (k - (len(attacks) - 1) / 2) * width
-            data.append(vals)
-            positions.append(pos)
-            face.append(colors[k % len(colors)])
-            p = pvals.get((attack, float(delta)))
-            if p is not None and np.isfinite(p):
-                labels.append((f"p={p:.2g}", pos, float(np.max(vals))))
-    bp = ax.boxplot(
-        data, positions=positions, widths=width * 0.85, patch_artist=True, manage_ticks=False
-    )
-    for patch, color in zip(bp["boxes"], face, strict=True):
-        patch.set_facecolor(color)
-        patch.set_alpha(0.6)
-    for text, pos, top in labels:
-        ax.annotate(
-            text, (pos, top), textcoords="offset points", xytext=(0, 4), ha="center", fontsize=7
-        )
-    ax.set_xticks(range(len(deltas)))
-    ax.set_xticklabels([f"δ={d:g}" for d in deltas])
-    if log:
-        ax.set_yscale("log")
-    ax.grid(True, axis="y", alpha=0.3)
+    summary: pd.DataFrame | None = None,
+    example: int = 0,
+    times: Mapping[str, Any] | None = None,
+    datasets: Sequence[str] | None = None,
+    setting: str = "open_loop",
+) -> Any:
+    """Return Fig. 2 as a matplotlib `Figure` (on an Agg canvas); see `cost_figure`.
 
-
-def _x_axis(times: Mapping[str, Any] | None, dataset: str, T: int) -> Any:
-    if times is not None and dataset in times:
-        return times[dataset]
-    return np.arange(T)
-
-
-def _finish(fig: Any, path: str | os.PathLike[str]) -> Path:
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=100)
-    return out
+    Raises:
+        TypeError: if ``frame`` is not a DataFrame.
+        ValueError: if it has no arrays or no LQR rows.
+    """
+    part = _check(frame, "lqr", setting)
+    datasets = list(dict.fromkeys(part["dataset"])) if datasets is None else list(datasets)
+    attacks = list(dict.fromkeys(part["attack"]))
+    n_rows = max(len(part[part["dataset"] == d]["delta"].unique()) - 1 for d in datasets) + 1
+    fig = new_figure((6.5 * len(datasets), 2.6 * n_rows + 1.0))
+    colors = [f"C{i}" for i in range(10)]
+    axes = fig.subplots(n_rows, len(datasets), squeeze=False)
+    for c, dataset in enumerate(datasets):
+        dpart = part[part["dataset"] == dataset]
+        deltas = sorted(d for d in dpart["delta"].unique() if d > 0)
+        T = len(dpart.iloc[0]["forecast"])
+        x, xlabel = time_axis(times, dataset, T)
+        name, unit = DATASET_LABELS.get(dataset, dataset), unit_of(dataset)
+        for i, delta in enumerate(deltas):
+            ax = axes[i, c]
+            for attack, row in _series_rows(dpart, example, attacks, delta):
+                k = attacks.index(attack)
+                ax.plot(
+                    x,
+                    np.asarray(row["forecast"]).reshape(T, -1)[:, 0],
+                    linestyle=STYLES[k % len(STYLES)],
+                    color=colors[k],
+                    linewidth=1.2,
+                )
+            ax.set_title(f"{name}: time series S, δ = {delta:g}", fontsize=9)
+            style_time_axis(ax, xlabel, f"demand S [{unit}]")
+        ax = axes[n_rows - 1, c]
+        pvals = _p_values(summary, dataset, "lqr")
+        box_panel(ax, dpart, attacks, deltas, "cost", pvals, log=True, colors=colors)
+        ax.set_title(f"{name}: control cost J (log scale)", fontsize=9, pad=14)
+        ax.set_ylabel(f"cost J [{unit}²]", fontsize=8)
+        ax.set_xlabel("attack budget δ (p: Wilcoxon vs Random)", fontsize=8)
+    figure_legend(fig, attacks, colors)
+    return fig
 
 
 def cost_figure(
@@ -173,53 +170,84 @@ def cost_figure(
         ...     cost_figure(df, f"{tmp}/fig2.png").stat().st_size > 10_000
         True
     """
-    from matplotlib.figure import Figure
+    fig = draw_cost_figure(
+        frame, summary=summary, example=example, times=times, datasets=datasets, setting=setting
+    )
+    return save_figure(fig, path)
 
-    part = _check(frame, "lqr", setting)
+
+_METRICS = [
+    ("max_u", "max u_t", "max u_t [{unit}]", False),
+    ("l1_u", "||u||_1", "||u||_1 [{unit}·h]", False),
+    ("cost", "cost J (log scale)", "cost J [{unit}²]", True),
+]
+
+
+def _constraint_row(fig, grid, i, c, dpart, example, attacks, delta, ctx) -> None:
+    """Draw the example series and its actions at budget ``delta`` (one row, two panels)."""
+    x, xlabel, T, name, unit, colors, bounds = ctx
+    ax_s = fig.add_subplot(grid[i, 2 * c])
+    ax_u = fig.add_subplot(grid[i, 2 * c + 1])
+    for attack, row in _series_rows(dpart, example, attacks, delta):
+        k = attacks.index(attack)
+        style = {"linestyle": STYLES[k % len(STYLES)], "color": colors[k], "linewidth": 1.1}
+        ax_s.plot(x, np.asarray(row["forecast"]).reshape(T, -1)[:, 0], **style)
+        ax_u.plot(x, np.asarray(row["u"]).reshape(T, -1)[:, 0], **style)
+    if bounds is not None:
+        lo, hi = bounds
+        ax_u.axhline(hi, color="k", linestyle=":", linewidth=0.8)
+        ax_u.axhline(lo, color="gray", linestyle=":", linewidth=0.8)
+    ax_s.set_title(f"{name}: time series S, δ = {delta:g}", fontsize=9)
+    ax_u.set_title(f"{name}: control u, δ = {delta:g}", fontsize=9)
+    style_time_axis(ax_s, xlabel, f"demand S [{unit}]")
+    style_time_axis(ax_u, xlabel, f"power u [{unit}]")
+
+
+def draw_constraint_figure(
+    frame: pd.DataFrame,
+    *,
+    summary: pd.DataFrame | None = None,
+    example: int = 0,
+    times: Mapping[str, Any] | None = None,
+    u_bounds: Mapping[str, tuple[float, float]] | None = None,
+    datasets: Sequence[str] | None = None,
+    setting: str = "open_loop",
+) -> Any:
+    """Return Fig. 3 as a matplotlib `Figure` (on an Agg canvas); see `constraint_figure`.
+
+    Raises:
+        TypeError: if ``frame`` is not a DataFrame.
+        ValueError: if it has no arrays or no MPC rows.
+    """
+    part = _check(frame, "mpc", setting)
     datasets = list(dict.fromkeys(part["dataset"])) if datasets is None else list(datasets)
     attacks = list(dict.fromkeys(part["attack"]))
-    n_rows = max(len(part[part["dataset"] == d]["delta"].unique()) - 1 for d in datasets) + 1
-    fig = Figure(figsize=(6.5 * len(datasets), 2.3 * n_rows + 1.5))
+    n_delta = max(len(part[part["dataset"] == d]["delta"].unique()) - 1 for d in datasets)
+    n_rows = n_delta + len(_METRICS)
+    fig = new_figure((6.0 * len(datasets) * 2, 2.5 * n_rows + 1.0))
+    grid = fig.add_gridspec(n_rows, 2 * len(datasets))
     colors = [f"C{i}" for i in range(10)]
-    axes = fig.subplots(n_rows, len(datasets), squeeze=False)
-    fig.subplots_adjust(left=0.07, right=0.98, top=0.96, bottom=0.05, hspace=0.45, wspace=0.15)
     for c, dataset in enumerate(datasets):
         dpart = part[part["dataset"] == dataset]
         deltas = sorted(d for d in dpart["delta"].unique() if d > 0)
         T = len(dpart.iloc[0]["forecast"])
-        x = _x_axis(times, dataset, T)
+        x, xlabel = time_axis(times, dataset, T)
+        name, unit = DATASET_LABELS.get(dataset, dataset), unit_of(dataset)
+        bounds = None if u_bounds is None else u_bounds.get(dataset)
+        ctx = (x, xlabel, T, name, unit, colors, bounds)
         for i, delta in enumerate(deltas):
-            ax = axes[i, c]
-            for k, (attack, row) in enumerate(_series_rows(dpart, example, attacks, delta)):
-                ax.plot(
-                    x,
-                    np.asarray(row["forecast"]).reshape(T, -1)[:, 0],
-                    linestyle=_STYLES[k % len(_STYLES)],
-                    color=colors[k],
-                    label=_label(attack),
-                    linewidth=1.2,
-                )
-            ax.set_title(
-                f"{_LABELS.get(dataset, dataset)}: time series S, δ = {delta:g}", fontsize=9
-            )
-            ax.legend(fontsize=7, loc="upper right")
-            ax.tick_params(labelsize=7)
-        ax = axes[n_rows - 1, c]
-        _boxes(
-            ax,
-            dpart,
-            attacks,
-            deltas,
-            "cost",
-            _p_values(summary, dataset, "lqr"),
-            log=True,
-            colors=colors,
-        )
-        ax.set_title(f"{_LABELS.get(dataset, dataset)}: control cost J (log scale)", fontsize=9)
-        for k, attack in enumerate(attacks):
-            ax.plot([], [], color=colors[k], linewidth=6, alpha=0.6, label=_label(attack))
-        ax.legend(fontsize=7, loc="upper left")
-    return _finish(fig, path)
+            _constraint_row(fig, grid, i, c, dpart, example, attacks, delta, ctx)
+        pvals = _p_values(summary, dataset, "mpc")
+        for j, (metric, title, ylabel, log) in enumerate(_METRICS):
+            ax = fig.add_subplot(grid[n_delta + j, 2 * c : 2 * c + 2])
+            shown = {} if metric == "cost" else pvals
+            shown = {k: v for k, v in shown.items() if _target_of(k[0]) == metric}
+            box_panel(ax, dpart, attacks, deltas, metric, shown, log=log, colors=colors)
+            ax.set_title(f"{name}: {title}", fontsize=9, pad=14)
+            ax.set_ylabel(ylabel.format(unit=unit), fontsize=8)
+            ax.set_xlabel("attack budget δ", fontsize=8)
+    figure_legend(fig, attacks, colors, bounds=u_bounds is not None)
+    return fig
 
 
 def constraint_figure(
@@ -266,79 +294,20 @@ def constraint_figure(
         ...     constraint_figure(df, f"{tmp}/fig3.png").stat().st_size > 10_000
         True
     """
-    from matplotlib.figure import Figure
-
-    part = _check(frame, "mpc", setting)
-    datasets = list(dict.fromkeys(part["dataset"])) if datasets is None else list(datasets)
-    attacks = list(dict.fromkeys(part["attack"]))
-    n_delta = max(len(part[part["dataset"] == d]["delta"].unique()) - 1 for d in datasets)
-    n_rows = n_delta + 3
-    fig = Figure(figsize=(6.0 * len(datasets) * 2, 2.2 * n_rows + 1.5))
-    grid = fig.add_gridspec(
-        n_rows,
-        2 * len(datasets),
-        left=0.04,
-        right=0.99,
-        top=0.97,
-        bottom=0.04,
-        hspace=0.5,
-        wspace=0.15,
+    fig = draw_constraint_figure(
+        frame,
+        summary=summary,
+        example=example,
+        times=times,
+        u_bounds=u_bounds,
+        datasets=datasets,
+        setting=setting,
     )
-    colors = [f"C{i}" for i in range(10)]
-    metrics = [
-        ("max_u", "max u_t", False),
-        ("l1_u", "||u||_1", False),
-        ("cost", "cost J (log)", True),
-    ]
-    for c, dataset in enumerate(datasets):
-        dpart = part[part["dataset"] == dataset]
-        deltas = sorted(d for d in dpart["delta"].unique() if d > 0)
-        T = len(dpart.iloc[0]["forecast"])
-        x = _x_axis(times, dataset, T)
-        name = _LABELS.get(dataset, dataset)
-        for i, delta in enumerate(deltas):
-            ax_s = fig.add_subplot(grid[i, 2 * c])
-            ax_u = fig.add_subplot(grid[i, 2 * c + 1])
-            for k, (attack, row) in enumerate(_series_rows(dpart, example, attacks, delta)):
-                style = {
-                    "linestyle": _STYLES[k % len(_STYLES)],
-                    "color": colors[k],
-                    "linewidth": 1.1,
-                }
-                ax_s.plot(
-                    x,
-                    np.asarray(row["forecast"]).reshape(T, -1)[:, 0],
-                    label=_label(attack),
-                    **style,
-                )
-                ax_u.plot(
-                    x, np.asarray(row["u"]).reshape(T, -1)[:, 0], label=_label(attack), **style
-                )
-            if u_bounds is not None and dataset in u_bounds:
-                lo, hi = u_bounds[dataset]
-                ax_u.axhline(hi, color="k", linestyle=":", linewidth=0.8, label="$u_{max}$")
-                ax_u.axhline(lo, color="gray", linestyle=":", linewidth=0.8, label="$u_{min}$")
-            ax_s.set_title(f"{name}: time series S, δ = {delta:g}", fontsize=9)
-            ax_u.set_title(f"{name}: control u, δ = {delta:g}", fontsize=9)
-            for ax in (ax_s, ax_u):
-                ax.tick_params(labelsize=7)
-                ax.legend(fontsize=6, loc="upper right")
-        pvals = _p_values(summary, dataset, "mpc")
-        for j, (metric, title, log) in enumerate(metrics):
-            ax = fig.add_subplot(grid[n_delta + j, 2 * c : 2 * c + 2])
-            shown = pvals if metric != "cost" else {}
-            shown = {k: v for k, v in shown.items() if _target_of(k[0]) == metric}
-            _boxes(ax, dpart, attacks, deltas, metric, shown, log=log, colors=colors)
-            ax.set_title(f"{name}: {title}", fontsize=9)
-            if j == 0:
-                for k, attack in enumerate(attacks):
-                    ax.plot([], [], color=colors[k], linewidth=6, alpha=0.6, label=_label(attack))
-                ax.legend(fontsize=7, loc="upper left")
-    return _finish(fig, path)
+    return save_figure(fig, path)
 
 
 def _target_of(attack: str) -> str | None:
-    from battery_adv_env.evaluation.evaluate import ATTACKS
+    from battery_adv_env.evaluation.registry import ATTACKS
 
     spec = ATTACKS.get(attack)
     return spec.target if spec is not None else None

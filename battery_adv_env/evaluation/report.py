@@ -1,5 +1,8 @@
 """Reports of an experiment: the tidy CSV, a Markdown report, the JSON summary, the README section.
 
+`ExperimentResults` and the JSON summary (`summary_json`, `validate_summary`)
+live in `battery_adv_env.evaluation.results` and are importable from here too.
+
 Percent increases are ``100 (ratio - 1)`` with ``ratio`` the ratio of the means
 across the series (the paper's convention); the mean of the per-series ratios
 and its bootstrap interval are printed next to it. Next to every cost row of
@@ -11,9 +14,7 @@ terms and as a percent of the mean original cost.
 from __future__ import annotations
 
 import json
-import math
 import os
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -21,10 +22,18 @@ import numpy as np
 import pandas as pd
 
 from battery_adv_env.evaluation.protocol import PAPER_P_VALUE_BELOW, PAPER_RESULTS
+from battery_adv_env.evaluation.results import (
+    JSON_ATTACKS,
+    ExperimentResults,
+    open_loop_rows,
+    summary_json,
+    validate_summary,
+)
 
 __all__ = [
     "JSON_ATTACKS",
     "ExperimentResults",
+    "comparison_markdown",
     "comparison_table",
     "render_markdown",
     "render_readme_section",
@@ -33,176 +42,10 @@ __all__ = [
     "write_report",
 ]
 
-#: The attack names of the paper's rows in the JSON summary.
-JSON_ATTACKS = ("original", "cost", "random", "max_u", "l1_u")
-_ROW_KEYS = ("controller", "attack", "delta", "cost_ratio", "max_u_ratio", "l1_u_ratio", "p_value")
 _METRIC_LABEL = {"cost": "cost J", "max_u": "max u", "l1_u": "‖u‖₁"}
 _DATASET_LABEL = {"arima": "ARIMA", "pjm": "PJM"}
 
 
-@dataclass
-class ExperimentResults:
-    """Everything an experiment produced, as `reproduce` returns it.
-
-    Attributes:
-        frame: the tidy frame of `evaluate` for every dataset and setting (with
-            the ``forecast`` / ``u`` object columns when arrays were kept).
-        summary: `summarize` of the frame.
-        lambda1: dataset -> dominant eigenvalue of ``Psi`` at its horizon.
-        timings: stage -> seconds.
-        figures: figure name -> path of the written PNG.
-        config: the run's settings (datasets, windows, norm, method, ...).
-        files: output name -> path of the written file.
-
-    Example:
-        >>> from battery_adv_env.evaluation import reproduce
-        >>> res = reproduce(None, datasets=["arima"], figures=False)
-        >>> sorted(res.lambda1), len(res.frame), summary_json(res)["arima"]["rows"][0]["attack"]
-        (['arima'], 170, 'original')
-    """
-
-    frame: pd.DataFrame
-    summary: pd.DataFrame
-    lambda1: dict[str, float]
-    timings: dict[str, float] = field(default_factory=dict)
-    figures: dict[str, Path] = field(default_factory=dict)
-    config: dict[str, Any] = field(default_factory=dict)
-    files: dict[str, Path] = field(default_factory=dict)
-
-
-def _none_if_nan(value: Any) -> float | None:
-    if value is None:
-        return None
-    value = float(value)
-    return None if math.isnan(value) else value
-
-
-def _open_loop(summary: pd.DataFrame) -> pd.DataFrame:
-    if "setting" in summary.columns:
-        return summary[summary["setting"] == "open_loop"]
-    return summary
-
-
-def _json_rows(summary: pd.DataFrame, dataset: str) -> list[dict[str, Any]]:
-    rows = []
-    part = summary[summary["dataset"] == dataset]
-    for rec in part.to_dict("records"):
-        lqr = rec["controller"] == "lqr"
-        rows.append(
-            {
-                "controller": rec["controller"],
-                "attack": rec["attack"],
-                "delta": float(rec["delta"]),
-                "cost_ratio": float(rec["cost_ratio"]),
-                "max_u_ratio": None if lqr else _none_if_nan(rec["max_u_ratio"]),
-                "l1_u_ratio": None if lqr else _none_if_nan(rec["l1_u_ratio"]),
-                "p_value": _none_if_nan(rec["p_value"]),
-            }
-        )
-    return rows
-
-
-def summary_json(results: ExperimentResults) -> dict[str, Any]:
-    """Return the ``--json`` summary: ``{dataset: {"lambda1": float, "rows": [...]}}``.
-
-    Every row is ``{"controller": "lqr" | "mpc", "attack": ..., "delta": float,
-    "cost_ratio": float, "max_u_ratio": float | None, "l1_u_ratio": float | None,
-    "p_value": float | None}``: ratios of the means across the series (attacked
-    over original). The "original" rows have ``delta = 0`` and ratios 1. The
-    LQR rows (Fig. 2) carry no action ratios (None); ``p_value`` is the paired
-    Wilcoxon test of the attack's target (cost, max u or ||u||_1) against Random
-    at the same delta, None for "original" and "random". Open-loop rows only;
-    closed-loop rows, when run, are under the extra key "closed_loop".
-
-    Args:
-        results: the experiment.
-
-    Returns:
-        A JSON-serialisable dict (no NaN: missing values are None).
-
-    Example:
-        >>> from battery_adv_env.evaluation import reproduce
-        >>> out = summary_json(reproduce(None, datasets=["arima"], figures=False))
-        >>> cost = [r for r in out["arima"]["rows"] if r["attack"] == "cost"]
-        >>> [round(r["cost_ratio"], 3) for r in cost], cost[0]["max_u_ratio"]
-        ([1.074, 1.825, 8.422], None)
-    """
-    out: dict[str, Any] = {}
-    summary = results.summary
-    open_loop = _open_loop(summary)
-    for dataset in dict.fromkeys(summary["dataset"]):
-        entry: dict[str, Any] = {
-            "lambda1": float(results.lambda1[dataset]),
-            "rows": _json_rows(open_loop, dataset),
-        }
-        if "setting" in summary.columns:
-            closed = summary[
-                (summary["setting"] == "closed_loop") & (summary["dataset"] == dataset)
-            ]
-            if len(closed):
-                entry["closed_loop"] = _json_rows(closed, dataset)
-        out[dataset] = entry
-    return out
-
-
-def validate_summary(obj: Any, *, paper_attacks_only: bool = False) -> None:
-    """Check that ``obj`` follows the schema of `summary_json`.
-
-    Args:
-        obj: the parsed JSON.
-        paper_attacks_only: also require every attack to be one of `JSON_ATTACKS`.
-
-    Raises:
-        ValueError: naming the first entry that breaks the schema.
-
-    Example:
-        >>> validate_summary({"arima": {"lambda1": 1.0, "rows": []}})
-        >>> validate_summary({"arima": {"rows": []}})
-        Traceback (most recent call last):
-        ...
-        ValueError: `summary['arima']` must have the keys ['lambda1', 'rows'], got ['rows']
-    """
-    if not isinstance(obj, dict) or not obj:
-        raise ValueError(
-            f"`summary` must be a non-empty dict of datasets, got {type(obj).__name__}"
-        )
-    for name, entry in obj.items():
-        where = f"`summary[{name!r}]`"
-        if not isinstance(entry, dict) or not {"lambda1", "rows"} <= set(entry):
-            got = sorted(entry) if isinstance(entry, dict) else type(entry).__name__
-            raise ValueError(f"{where} must have the keys ['lambda1', 'rows'], got {got}")
-        if not isinstance(entry["lambda1"], float) or not math.isfinite(entry["lambda1"]):
-            raise ValueError(f"{where}['lambda1'] must be a finite float, got {entry['lambda1']!r}")
-        for key in ("rows", "closed_loop"):
-            for i, row in enumerate(entry.get(key, [])):
-                _validate_row(row, f"{where}[{key!r}][{i}]", paper_attacks_only)
-
-
-def _validate_row(row: Any, where: str, paper_attacks_only: bool) -> None:
-    if not isinstance(row, dict) or set(row) != set(_ROW_KEYS):
-        got = sorted(row) if isinstance(row, dict) else type(row).__name__
-        raise ValueError(f"{where} must have exactly the keys {sorted(_ROW_KEYS)}, got {got}")
-    if row["controller"] not in ("lqr", "mpc") and not isinstance(row["controller"], str):
-        raise ValueError(f"{where}['controller'] must be a string, got {row['controller']!r}")
-    if not isinstance(row["attack"], str) or (
-        paper_attacks_only and row["attack"] not in JSON_ATTACKS
-    ):
-        raise ValueError(f"{where}['attack'] must be one of {JSON_ATTACKS}, got {row['attack']!r}")
-    for key in ("delta", "cost_ratio"):
-        if not isinstance(row[key], float) or not math.isfinite(row[key]):
-            raise ValueError(f"{where}[{key!r}] must be a finite float, got {row[key]!r}")
-    for key in ("max_u_ratio", "l1_u_ratio", "p_value"):
-        if row[key] is not None and not isinstance(row[key], float):
-            raise ValueError(f"{where}[{key!r}] must be a float or None, got {row[key]!r}")
-    if row["attack"] == "original" and (
-        row["delta"] != 0.0
-        or row["cost_ratio"] != 1.0
-        or any(row[k] not in (None, 1.0) for k in ("max_u_ratio", "l1_u_ratio"))
-    ):
-        raise ValueError(f"{where}: an 'original' row must have delta 0 and ratios 1, got {row}")
-
-
-# -- tables ------------------------------------------------------------------------------
 def _pct(ratio: float) -> float:
     return 100.0 * (ratio - 1.0)
 
@@ -265,7 +108,7 @@ def comparison_table(results: ExperimentResults) -> pd.DataFrame:
         >>> round(row["ours_pct"]), float(row["paper_pct"]), round(row["bound_pct"])
         (742, 740.0, 742)
     """
-    summary = _open_loop(results.summary)
+    summary = open_loop_rows(results.summary)
     rows: list[dict[str, Any]] = []
     wanted = [
         ("lqr", "cost", "cost"),
@@ -312,7 +155,15 @@ def comparison_table(results: ExperimentResults) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def _comparison_markdown(table: pd.DataFrame) -> list[str]:
+def comparison_markdown(table: pd.DataFrame) -> list[str]:
+    """Return the lines of the Markdown table of `comparison_table` (ours next to the paper's).
+
+    Args:
+        table: the frame `comparison_table` returns.
+
+    Returns:
+        The table's lines, header first.
+    """
     lines = [
         "| dataset | controller | attack | metric | δ | ours (%) [95% CI] | paper (%) "
         "| ours − paper (pp) "
@@ -433,13 +284,20 @@ def render_markdown(results: ExperimentResults, *, image_dir: str = ".") -> str:
         "",
         "Every reported number, with the mean of the per-series ratios and its bootstrap interval:",
         "",
-        *_comparison_markdown(comparison_table(results)),
+        *comparison_markdown(comparison_table(results)),
         "",
         "## Every group",
         "",
         *_summary_markdown(results.summary),
         "",
     ]
+    if results.skipped:
+        lines += ["## Skipped", ""]
+        lines += [
+            f"- {s.get('dataset', '-')}: {s['attack']} for victim {s['controller']}: {s['reason']}"
+            for s in results.skipped
+        ]
+        lines += [""]
     if results.figures:
         lines += ["## Figures", ""]
         for name, path in results.figures.items():
@@ -544,3 +402,7 @@ def write_report(results: ExperimentResults, out: str | os.PathLike[str]) -> dic
     files["readme_section.md"].write_text(render_readme_section(results), encoding="utf-8")
     results.files.update(files)
     return files
+
+
+#: Deprecated alias of `comparison_markdown` (kept for old imports).
+_comparison_markdown = comparison_markdown

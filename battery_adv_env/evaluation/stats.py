@@ -267,7 +267,7 @@ def summarize(
         columns=[c for c in df.columns if df[c].dtype == object and c in ("forecast", "u")]
     )
     if targets is None:
-        from battery_adv_env.evaluation.evaluate import ATTACKS
+        from battery_adv_env.evaluation.registry import ATTACKS
 
         targets = {name: spec.target for name, spec in ATTACKS.items() if spec.target}
     context = [c for c in ("dataset", "setting", "controller") if c in df.columns]

@@ -35,7 +35,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from battery_adv_env._validation import check_positive_int
+from battery_adv_env._validation import as_finite_array, check_positive_int, check_seed
 from battery_adv_env.attacks.base import Attack, AttackResult, norm_of
 
 __all__ = ["ForecastAttack"]
@@ -168,11 +168,7 @@ class ForecastAttack(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
             ValueError: if the forecast holds NaN or infinite values.
         """
         raw = np.asarray(observation["forecast"])
-        if not np.all(np.isfinite(raw)):
-            raise ValueError(
-                f"`observation['forecast']` must be finite (no NaN or inf), got {raw!r}"
-            )
-        forecast = np.array(raw, dtype=np.float64)
+        forecast = as_finite_array(raw, "observation['forecast']")
         rows = self._rows
         delta = self._window_delta()
         attack = self.attack if delta == self.attack.delta else self.attack.with_delta(delta)
@@ -200,7 +196,12 @@ class ForecastAttack(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
 
         Returns:
             The tampered observation and the env's info with "attack" (the `AttackResult`).
+
+        Raises:
+            TypeError: if ``seed`` is not an integer or None.
+            ValueError: if ``seed`` is negative.
         """
+        seed = check_seed(seed)
         self._used = 0.0
         obs, info = self.env.reset(seed=seed, options=options)
         obs = self.observation(obs)

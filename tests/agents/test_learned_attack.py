@@ -60,7 +60,12 @@ def test_the_budget_is_respected_for_any_forecast(attack, S, delta):
     res = attack.with_delta(delta).perturb(1.0, S)
     assert np.linalg.norm(res.forecast - S) <= delta * (1 + 1e-12)
     assert res.size == pytest.approx(delta, rel=1e-12)
-    assert res.status == "heuristic"
+    # scored against the LQR it was trained on: Delta J = d' Psi d >= 0 (Eq. 7), never "failed"
+    d = (res.forecast - S).ravel()
+    psi = np.asarray(PAPER.lift(50).Psi)
+    cancel = 1e-10 * max(1.0, abs(res.target_before))  # a difference of two costs
+    assert res.target_after - res.target_before == pytest.approx(d @ psi @ d, rel=1e-7, abs=cancel)
+    assert res.status == "ok"
 
 
 def test_evaluate_runs_the_registered_learned_row_and_its_increase_is_exact(tiny_run):
@@ -159,9 +164,9 @@ def test_find_model_picks_the_nearest_budget_of_a_matching_victim(tiny_run, tmp_
     assert find_model(tmp_path, victim="lqr", delta=1.0, **kw)[0].name == "a.zip"
     assert find_model(tmp_path, victim="lqr", delta=2.0, **kw)[0].name == "b.zip"
     assert find_model(tmp_path, victim="mpc", delta=9.0, **kw)[0].name == "c.zip"
-    with pytest.raises(ValueError, match=r"no learned model in .* fits victim='lqr', horizon=120"):
+    with pytest.raises(ValueError, match=r"no learned model for victim 'lqr' in .* horizon=120"):
         find_model(tmp_path, victim="lqr", delta=1.0, horizon=120, p=1, norm="l2")
-    with pytest.raises(ValueError, match=r"fits victim='lqr', horizon=50, p=1, norm='linf'"):
+    with pytest.raises(ValueError, match=r"'lqr' in .* fits horizon=50, p=1, norm='linf'"):
         find_model(tmp_path, victim="lqr", delta=1.0, horizon=50, p=1, norm="linf")
     with pytest.raises(FileNotFoundError, match=r"is neither a file nor a directory"):
         find_model(tmp_path / "nothing", victim="lqr", delta=1.0, **kw)
@@ -169,7 +174,7 @@ def test_find_model_picks_the_nearest_budget_of_a_matching_victim(tiny_run, tmp_
 
 def test_the_factory_needs_a_model_source(monkeypatch, tiny_run):
     from battery_adv_env.control import LQRController
-    from battery_adv_env.evaluation.evaluate import AttackContext
+    from battery_adv_env.evaluation import AttackContext
 
     monkeypatch.delenv(MODEL_ENV_VAR, raising=False)
     ctx = AttackContext(LQRController(PAPER, 50), PAPER, 0.5, "l2", 0, {})

@@ -108,7 +108,7 @@ def test_plot_learning_curve_without_logs_still_writes_a_png(tmp_path):
 
 
 def test_defaults_and_bad_arguments():
-    assert default_hyperparams("ppo")["policy"] == "agents.train:TanhMeanPolicy"
+    assert default_hyperparams("ppo")["policy"] == "agents.policies:TanhMeanPolicy"
     assert default_hyperparams("ppo", "sequential")["n_steps"] == 2048
     assert default_hyperparams("sac")["policy"] == "MlpPolicy"
     with pytest.raises(ValueError, match=r"`algo` must be one of .*got 'dqn'"):

@@ -95,7 +95,9 @@ def test_verify_detects_corruption_and_absence(env, tmp_path):
 
 
 def test_verify_bad_directory(tmp_path):
-    with pytest.raises(DataNotFoundError, match=r"`directory` '.*nowhere' is not a directory"):
+    with pytest.raises(
+        DataNotFoundError, match=r"`directory` '.*nowhere' is neither a directory nor a data file"
+    ):
         verify(tmp_path / "nowhere")
     with pytest.raises(
         TypeError, match=r"`directory` must be a path \(str or os.PathLike\), got None"
@@ -211,8 +213,10 @@ def test_cli_verify_bad(env, capsys, tmp_path):
     assert "missing  A_hourly.csv" in out
     assert "MISMATCH B.bin" in out
     assert "2 of 2 files missing or with a wrong sha256" in out
-    assert data_main(["verify", str(tmp_path / "nowhere")]) == 1
-    assert "is not a directory" in capsys.readouterr().err
+    assert data_main(["verify", str(tmp_path / "nowhere")]) == 2
+    err = capsys.readouterr().err
+    assert "is neither a directory nor a data file" in err
+    assert err.count("\n") == 1
 
 
 def test_cli_fetch(env, monkeypatch, capsys, tmp_path):
@@ -222,13 +226,13 @@ def test_cli_fetch(env, monkeypatch, capsys, tmp_path):
     assert capsys.readouterr().out.strip() == str(dest)
     assert calls == [(KAGGLE_DATASET, None, True)]
     install_fake_kagglehub(monkeypatch, tmp_path, {"A_hourly.csv": b"x", "B.bin": b"y"})
-    assert data_main(["fetch", "--dest", str(dest), "--force"]) == 1
+    assert data_main(["fetch", "--dest", str(dest), "--force"]) == 2
     assert "sha256 mismatch" in capsys.readouterr().err
 
 
 def test_cli_fetch_without_kagglehub(env, monkeypatch, capsys, tmp_path):
     monkeypatch.setitem(sys.modules, "kagglehub", None)
-    assert data_main(["fetch", "--dest", str(tmp_path / "d")]) == 1
+    assert data_main(["fetch", "--dest", str(tmp_path / "d")]) == 2
     assert "pip install battery-adv-env[fetch]" in capsys.readouterr().err
 
 

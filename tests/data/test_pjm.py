@@ -291,13 +291,13 @@ BAD_FILES = [
     (
         "short_row.csv",
         "Datetime,AEP_MW\n2015-01-01 01:00:00,1.0\n2015-01-01 02:00:00\n",
-        r"line 3: empty value",
+        r"line 3: the row has 1 field where 2 are expected",
     ),
     (
         "long_row.csv",
         "Datetime,AEP_MW\n2015-01-01 01:00:00,1.0\n2015-01-01 02:00:00,2.0\n"
         "2015-01-01 03:00:00,3.0,4\n",
-        r"line 4: expected 2 fields, found 3",
+        r"line 4: the row has 3 fields where 2 are expected",
     ),
     (
         "bad_time.csv",

@@ -186,7 +186,8 @@ def test_env_accepts_flat_forecast_for_scalar_demand():
         ),
         (lambda w, t, rng: w * np.nan, ValueError, r"non-finite forecast \(NaN or inf\) at t=0"),
         (lambda w, t, rng: "soon", TypeError, r"`forecaster` must return a numeric array"),
-        (lambda w, t, rng: None, ValueError, r"`forecaster` must return an array of shape"),
+        (lambda w, t, rng: None, TypeError, r"`forecaster` must return a numeric array"),
+        (lambda w, t, rng: 1.0, ValueError, r"`forecaster` must return an array of shape"),
     ],
 )
 def test_env_rejects_bad_forecaster_output(forecaster, error, match):
@@ -218,3 +219,29 @@ def test_env_forecaster_with_vector_demand():
     obs, *_ = env.step(np.zeros(2))
     assert obs["forecast"].shape == (3, 3)
     np.testing.assert_array_equal(obs["forecast"], np.tile(env.real_demand[0], (3, 1)))
+
+
+# -- hostile inputs ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("sigma", [True, 1 + 0j, np.complex128(0.5), "0.5", np.array([0.5])])
+def test_noisy_sigma_must_be_a_real_number(sigma):
+    with pytest.raises(TypeError, match=r"`sigma` must be a real number"):
+        NoisyForecast(sigma)
+
+
+@pytest.mark.parametrize(
+    ("window", "kind"),
+    [(np.ones((3, 1), dtype=bool), "bool"), (np.ones(3, dtype=complex), "complex")],
+)
+@pytest.mark.parametrize(
+    "forecaster", [PerfectForecast(), NoisyForecast(0.1), PersistenceForecast()]
+)
+def test_forecasters_reject_bool_and_complex_windows(window, kind, forecaster):
+    with pytest.raises(TypeError, match=rf"`true_window` must be numeric \(real, not {kind}\)"):
+        forecaster(window, 0, RNG(0))
+
+
+def test_persistence_rejects_a_complex_history():
+    with pytest.raises(TypeError, match=r"`history` must be numeric \(real, not complex\)"):
+        PersistenceForecast()(np.ones((2, 1)), 1, RNG(0), history=np.ones((1, 1), dtype=complex))

@@ -94,6 +94,13 @@ def test_closed_loop_frame():
         (lambda: closed_loop_evaluate(np.ones((2, 5)), system=1), TypeError, "system"),
         (lambda: closed_loop_evaluate(np.ones((2, 5)), seed="a"), TypeError, "seed"),
         (lambda: closed_loop_evaluate(np.ones((2, 5)), norm="l7"), ValueError, "norm"),
+        (lambda: closed_loop_evaluate(np.ones((2, 5)), seed=-1), ValueError, "`seed` must be >="),
+        (lambda: closed_loop_evaluate(np.ones((2, 5)), n_jobs=0), ValueError, "`n_jobs` must be"),
+        (
+            lambda: closed_loop_evaluate(np.ones((2, 5)), attacks=["this:s"]),
+            ValueError,
+            r"'this:s'.*allow_import=True",
+        ),
     ],
 )
 def test_bad_inputs(call, error, match):

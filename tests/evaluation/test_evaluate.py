@@ -1,3 +1,5 @@
+import sys
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -10,6 +12,7 @@ from battery_adv_env.evaluation import arima_set
 from battery_adv_env.evaluation.evaluate import (
     ATTACKS,
     COLUMNS,
+    AttackImportNotAllowedError,
     AttackSpec,
     available_attacks,
     evaluate,
@@ -172,13 +175,23 @@ def test_registered_attack_runs_without_code_changes(arima):
         ATTACKS.pop("half_noise", None)
 
 
-def test_module_callable_names_resolve():
-    spec = get_attack("battery_adv_env.evaluation.evaluate:_cost_factory")
+def test_module_callable_names_resolve_only_when_allowed():
+    name = "battery_adv_env.evaluation.registry:_cost_factory"
+    spec = get_attack(name, allow_import=True)
     assert isinstance(spec, AttackSpec)
     assert spec.factory.__name__ == "_cost_factory"
     assert get_attack(spec) is spec
     with pytest.raises(ValueError, match="could not be imported"):
-        get_attack("battery_adv_env.nowhere:thing")
+        get_attack("battery_adv_env.nowhere:thing", allow_import=True)
+    with pytest.raises(AttackImportNotAllowedError, match="allow_import=True"):
+        get_attack(name)
+
+
+def test_module_callable_is_not_imported_without_allow_import(monkeypatch):
+    monkeypatch.delitem(sys.modules, "this", raising=False)
+    with pytest.raises(AttackImportNotAllowedError, match=r"'this:s'.*allow_import"):
+        evaluate(np.ones((1, 5)), attacks=["this:s"])
+    assert "this" not in sys.modules
 
 
 @pytest.mark.parametrize(
@@ -207,7 +220,10 @@ def test_module_callable_names_resolve():
         ({"norm": "l3"}, ValueError, "norm"),
         ({"method": "newton"}, ValueError, "method"),
         ({"seed": 1.5}, TypeError, "seed"),
+        ({"seed": -1}, ValueError, r"`seed` must be >= 0, got -1"),
         ({"n_jobs": "2"}, TypeError, "n_jobs"),
+        ({"n_jobs": 0}, ValueError, r"`n_jobs` must be >= 1 or -1 .*, got 0"),
+        ({"n_jobs": -2}, ValueError, r"`n_jobs` must be >= 1 or -1 .*, got -2"),
         ({"chunk_size": 0}, ValueError, "chunk_size"),
         ({"steps": 0}, ValueError, "steps"),
         ({"system": "paper"}, TypeError, "system"),
@@ -311,5 +327,6 @@ def test_attack_options_reach_the_factory(arima):
         )
     finally:
         ATTACKS.pop("scaled_noise", None)
-    assert seen == [("0.25", "fgsm", "l2", 2.0)] * 4
+    # one call per row, after the one call that checks the attack can face the victim
+    assert seen == [("0.25", "fgsm", "l2", 2.0)] * (1 + 4)
     np.testing.assert_allclose(df[df["attack"] == "scaled_noise"]["size"], 0.5, rtol=1e-12)

@@ -205,6 +205,18 @@ def test_build_series_year_windows(pjm_dir):
         (lambda: build_series("weather"), ValueError, "dataset"),
         (lambda: build_series("pjm", windows="decade"), ValueError, "windows"),
         (lambda: run_experiment(datasets=["weather"]), ValueError, "datasets"),
+        (lambda: build_series("arima", arima_count=0), ValueError, r"`arima_count` must be >= 1"),
+        (lambda: build_series("arima", arima_count=2.5), TypeError, "`arima_count` must be an"),
+        (lambda: build_series("pjm", windows="year", stride=0), ValueError, "`stride` must be >="),
+        (lambda: build_series("pjm", windows="year", stride=-24), ValueError, "`stride`"),
+        (lambda: build_series("pjm", windows="year", limit=0), ValueError, "`limit` must be >="),
+        (lambda: build_series("pjm", windows="all", limit=-1), ValueError, "`limit` must be >="),
+        (lambda: build_series("pjm", windows="year", year=0), ValueError, "`year` must be >="),
+        (
+            lambda: run_experiment(datasets=["arima"], extra_attacks=["this:s"]),
+            ValueError,
+            "allow_import",
+        ),
     ],
 )
 def test_bad_inputs(call, error, match):
@@ -287,20 +299,14 @@ def test_validate_summary_rejects(obj, match):
 
 
 def test_cli_reports_missing_data(tmp_path, capsys):
-    parser = argparse.ArgumentParser(prog="battery-adv")
-    add_experiment_commands(parser.add_subparsers(dest="command", required=True))
+    from battery_adv_env.cli import main
+
     for argv in (
         ["reproduce", "--out", str(tmp_path), "--datasets", "pjm", "--data", str(tmp_path)],
         ["evaluate", "--dataset", "pjm", "--data", str(tmp_path)],
     ):
-        args = parser.parse_args([*argv, "--no-progress"])
-        assert args.func(args) == 2
-        assert "not found" in capsys.readouterr().err
-
-
-def test_attack_option_parsing():
-    from battery_adv_env.evaluation.reproduce import _attack_options
-
-    assert _attack_options(["learned_model=/a/b=c", "k="]) == {"learned_model": "/a/b=c", "k": ""}
-    with pytest.raises(ValueError, match="KEY=VALUE"):
-        _attack_options(["novalue"])
+        assert main([*argv, "--no-progress"]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1
+        assert "not found" in err
+        assert "Traceback" not in err

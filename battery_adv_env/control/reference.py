@@ -34,6 +34,9 @@ __all__ = ["Bounds", "ReferenceProblem", "ReferenceSolution", "solve_naive"]
 
 #: Clarabel settings used by the reference (tighter than its defaults).
 CLARABEL_OPTIONS = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
+#: Relative slacks of phase 2's violation level over phase 1's minimum (scaled units), tried in
+#: turn: on open-loop unstable horizons the violation amplifies the solver's residuals.
+LEVEL_RTOLS = (1e-9, 1e-7, 1e-5)
 
 
 @dataclass(frozen=True)
@@ -110,40 +113,120 @@ def _flat(expr: cp.Expression) -> cp.Expression:
 
 
 class _Model:
-    """Variables, parameters and constraints shared by the three problems."""
+    """Variables, parameters and constraints shared by the three problems.
+
+    With ``parametric=True`` the problem is written in scaled units set by
+    `set_data`: states by ``sx`` (the largest magnitude among ``x0``, the
+    forecast and the finite state bounds) and inputs by ``su`` (the largest
+    finite input bound or budget, at most ``sx``), so the variables are
+    ``x / sx`` and ``u / su``, the dynamics read
+    ``x~_{t+1} = A x~_t + r B u~_t + C S_t / sx`` with ``r = su / sx`` and the
+    objective is ``J / sx^2 = sum x~' Q x~ + r^2 sum u~' R u~``. The scaled
+    problem has the same solution, in scaled units; Clarabel, whose
+    tolerances are partly absolute, stays accurate (and stops reporting false
+    infeasibility) when the forecast is large, and an input box small next to
+    the states is still kept to tolerance.
+    """
 
     def __init__(
         self, system: InputDrivenSystem, T: int, bounds: Bounds, *, parametric: bool = True
     ) -> None:
         n, m, p = system.n, system.m, system.p
+        self.parametric = parametric
         self.x0 = cp.Parameter(n) if parametric else None
         self.S = cp.Parameter((T, p)) if parametric else None
         self.X = cp.Variable((T + 1, n))
         self.U = cp.Variable((T, m))
         self.system, self.T, self.bounds = system, T, bounds
+        b = bounds
+        self.idx_ul, self.idx_uu = _finite_index(b.u_lo), _finite_index(b.u_hi)
+        self.idx_xl, self.idx_xu = _finite_index(b.x_lo), _finite_index(b.x_hi)
+        self.data = {
+            "ul": b.u_lo.reshape(-1)[self.idx_ul],
+            "uu": b.u_hi.reshape(-1)[self.idx_uu],
+            "xl": b.x_lo.reshape(-1)[self.idx_xl],
+            "xu": b.x_hi.reshape(-1)[self.idx_xu],
+            "E": np.array(0.0 if b.energy is None else b.energy),
+        }
+        if parametric:
+            self.par = {
+                key: cp.Parameter(val.shape, nonneg=key == "E") for key, val in self.data.items()
+            }
+            self.ratio = cp.Parameter(nonneg=True)  # r = su / sx
+            self.weight = cp.Parameter(nonneg=True)  # r^2
+        else:
+            self.par = dict(self.data)
+            self.ratio = self.weight = 1.0
+        self.sx = self.su = 1.0
+        u_sizes = [np.abs(self.data[k]) for k in ("ul", "uu")]
+        if b.energy is not None:
+            u_sizes.append(np.abs(self.data["E"]).reshape(1))
+        self._u_size = max((float(np.max(v, initial=0.0)) for v in u_sizes), default=0.0)
+        self._u_bounded = any(v.size for v in u_sizes)
+
+    def set_data(self, x0: np.ndarray, S: np.ndarray) -> None:
+        """Set the parameters for ``x0`` and ``S`` in scaled units (see the class docstring)."""
+        sizes = [np.abs(x0), np.abs(S), np.abs(self.data["xl"]), np.abs(self.data["xu"])]
+        sx = max(1.0, *(float(np.max(v, initial=0.0)) for v in sizes))
+        su = min(sx, max(1.0, self._u_size)) if self._u_bounded else sx
+        self.sx, self.su = sx, su
+        self.x0.value, self.S.value = x0 / sx, S / sx
+        for key, val in self.data.items():
+            self.par[key].value = val / (sx if key in ("xl", "xu") else su)
+        self.ratio.value = su / sx
+        self.weight.value = (su / sx) ** 2
+
+    def plan_value(self) -> np.ndarray | None:
+        """Return the solved ``u`` in the problem's own units, shape ``(T, m)``, or None."""
+        if self.U.value is None:
+            return None
+        u = np.asarray(self.U.value, dtype=float).reshape(self.T, self.system.m)
+        return u * self.su if self.parametric else u.copy()
 
     def dynamics(self, x0, S) -> list:
         A, B, C = self.system.A, self.system.B, self.system.C
         X, U = self.X, self.U
         self.init = X[0] == x0
-        self.dyn = X[1:] == X[:-1] @ A.T + U @ B.T + S @ C.T
+        self.dyn = X[1:] == X[:-1] @ A.T + self.ratio * (U @ B.T) + S @ C.T
         return [self.init, self.dyn]
 
     def input_box(self) -> list:
-        b = self.bounds
         u = _flat(self.U)
-        self.idx_ul, self.idx_uu = _finite_index(b.u_lo), _finite_index(b.u_hi)
-        self.c_ul = u[self.idx_ul] >= b.u_lo.reshape(-1)[self.idx_ul] if self.idx_ul.size else None
-        self.c_uu = u[self.idx_uu] <= b.u_hi.reshape(-1)[self.idx_uu] if self.idx_uu.size else None
+        self.c_ul = u[self.idx_ul] >= self.par["ul"] if self.idx_ul.size else None
+        self.c_uu = u[self.idx_uu] <= self.par["uu"] if self.idx_uu.size else None
         return [c for c in (self.c_ul, self.c_uu) if c is not None]
+
+    def state_bounds(self, slack: bool = False) -> tuple[list, list]:
+        """Return the state-bound constraints and (with ``slack``) their nonnegative slacks."""
+        xs = _flat(self.X[1:])
+        cons, slacks = [], []
+        self.c_xl = self.c_xu = None
+        for key, idx, sign in (("xl", self.idx_xl, -1.0), ("xu", self.idx_xu, 1.0)):
+            if not idx.size:
+                continue
+            rhs = sign * self.par[key]
+            if slack:
+                v = cp.Variable(idx.size, nonneg=True)
+                rhs = rhs + v
+                slacks.append(cp.sum(v))
+            con = sign * xs[idx] <= rhs
+            cons.append(con)
+            if key == "xl":
+                self.c_xl = con
+            else:
+                self.c_xu = con
+        return cons, slacks
 
     def objective(self) -> cp.Expression:
         FQ, FR = _factor(self.system.Q), _factor(self.system.R)
-        return cp.sum_squares(self.X @ FQ) + cp.sum_squares(self.U @ FR)
+        return cp.sum_squares(self.X @ FQ) + self.weight * cp.sum_squares(self.U @ FR)
 
 
 class ReferenceProblem:
     """The MPC problem in cvxpy, compiled once (DPP), solved with Clarabel.
+
+    The data are scaled before each solve (see `_Model`); the results are in
+    the problem's own units.
 
     Args:
         system: the plant model.
@@ -155,13 +238,8 @@ class ReferenceProblem:
         self.system, self.T, self.bounds = system, horizon, bounds
         md = _Model(system, horizon, bounds)
         cons = md.dynamics(md.x0, md.S) + md.input_box()
-        b = bounds
-        xs = _flat(md.X[1:])
-        md.idx_xl, md.idx_xu = _finite_index(b.x_lo), _finite_index(b.x_hi)
-        md.c_xl = xs[md.idx_xl] >= b.x_lo.reshape(-1)[md.idx_xl] if md.idx_xl.size else None
-        md.c_xu = xs[md.idx_xu] <= b.x_hi.reshape(-1)[md.idx_xu] if md.idx_xu.size else None
-        cons += [c for c in (md.c_xl, md.c_xu) if c is not None]
-        md.c_E = cp.sum(cp.abs(md.U)) <= b.energy if b.energy is not None else None
+        cons += md.state_bounds()[0]
+        md.c_E = cp.sum(cp.abs(md.U)) <= md.par["E"] if bounds.energy is not None else None
         if md.c_E is not None:
             cons.append(md.c_E)
         self.problem = cp.Problem(cp.Minimize(md.objective()), cons)
@@ -172,7 +250,7 @@ class ReferenceProblem:
     def solve(self, x0: np.ndarray, S: np.ndarray) -> ReferenceSolution:
         """Solve for ``x0`` (shape ``(n,)``) and forecast ``S`` (shape ``(T, p)``); never raises."""
         md = self._md
-        md.x0.value, md.S.value = x0, S
+        md.set_data(x0, S)
         try:
             _quiet_solve(self.problem)
         except (cp.error.SolverError, ValueError, ArithmeticError) as exc:
@@ -181,9 +259,9 @@ class ReferenceProblem:
         iters = int(getattr(self.problem.solver_stats, "num_iters", 0) or 0)
         if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
             return ReferenceSolution("infeasible", None, solver_status=status, iterations=iters)
-        if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or md.U.value is None:
+        u = md.plan_value()
+        if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or u is None:
             return ReferenceSolution("error", None, solver_status=str(status), iterations=iters)
-        u = np.asarray(md.U.value, dtype=float).reshape(self.T, self.system.m).copy()
         return ReferenceSolution(
             "optimal" if status == cp.OPTIMAL else "inaccurate",
             u,
@@ -195,22 +273,30 @@ class ReferenceProblem:
     def _multipliers(self, u: np.ndarray) -> dict:
         md, T, sysm = self._md, self.T, self.system
         n, m = sysm.n, sysm.m
+        # J / sx^2 with constraints scaled by sx (states, dynamics) or su (inputs, budget):
+        # a multiplier of the scaled problem is z * s_constraint / sx^2
+        sx, su = md.sx, md.su
+        x_mult, u_mult = sx, sx * sx / su
 
-        def scatter(con, idx, size, sign=1.0):
+        def scatter(con, idx, size, factor):
             out = np.zeros(size)
             if con is not None and con.dual_value is not None:
-                out[idx] = sign * np.asarray(con.dual_value, dtype=float).reshape(-1)
+                out[idx] = factor * np.asarray(con.dual_value, dtype=float).reshape(-1)
             return out
 
-        z_ul = scatter(md.c_ul, md.idx_ul, T * m).reshape(T, m)
-        z_uu = scatter(md.c_uu, md.idx_uu, T * m).reshape(T, m)
-        z_xl = scatter(md.c_xl, md.idx_xl, T * n).reshape(T, n)
-        z_xu = scatter(md.c_xu, md.idx_xu, T * n).reshape(T, n)
+        z_ul = scatter(md.c_ul, md.idx_ul, T * m, u_mult).reshape(T, m)
+        z_uu = scatter(md.c_uu, md.idx_uu, T * m, u_mult).reshape(T, m)
+        z_xl = scatter(md.c_xl, md.idx_xl, T * n, x_mult).reshape(T, n)
+        z_xu = scatter(md.c_xu, md.idx_xu, T * n, x_mult).reshape(T, n)
         dyn = md.dyn.dual_value
-        lam = -np.asarray(dyn, dtype=float).reshape(T, n) if dyn is not None else np.zeros((T, n))
+        lam = (
+            -x_mult * np.asarray(dyn, dtype=float).reshape(T, n)
+            if dyn is not None
+            else np.zeros((T, n))
+        )
         nu_E = 0.0
         if md.c_E is not None and md.c_E.dual_value is not None:
-            nu_E = max(0.0, float(np.asarray(md.c_E.dual_value).reshape(-1)[0]))
+            nu_E = max(0.0, u_mult * float(np.asarray(md.c_E.dual_value).reshape(-1)[0]))
         # subgradient from stationarity: nu_E g = -(2 R u + B' lam_{t+1}) + z_ul - z_uu
         grad = 2.0 * u @ sysm.R.T + lam @ sysm.B
         g = np.clip((-grad + z_ul - z_uu) / nu_E, -1.0, 1.0) if nu_E > 0.0 else np.sign(u)
@@ -229,18 +315,12 @@ class ReferenceProblem:
         b, T = self.bounds, self.T
         md = _Model(self.system, T, b)
         cons = md.dynamics(md.x0, md.S) + md.input_box()
-        viol = []
-        xs = _flat(md.X[1:])
-        for lo_hi, sign in ((b.x_lo, -1.0), (b.x_hi, 1.0)):
-            idx = _finite_index(lo_hi)
-            if idx.size:
-                v = cp.Variable(idx.size, nonneg=True)
-                cons.append(sign * xs[idx] <= sign * lo_hi.reshape(-1)[idx] + v)
-                viol.append(cp.sum(v))
+        state_cons, viol = md.state_bounds(slack=True)
+        cons += state_cons
         if b.energy is not None:
-            vE = cp.Variable(nonneg=True)
-            cons.append(cp.sum(cp.abs(md.U)) <= b.energy + vE)
-            viol.append(vE)
+            vE = cp.Variable(nonneg=True)  # in input units: r vE in state units
+            cons.append(cp.sum(cp.abs(md.U)) <= md.par["E"] + vE)
+            viol.append(md.ratio * vE)
         total = cp.sum(cp.hstack(viol)) if viol else cp.Constant(0.0)
         phase1 = cp.Problem(cp.Minimize(total), cons)
         level = cp.Parameter(nonneg=True)
@@ -252,28 +332,34 @@ class ReferenceProblem:
 
         Phase 1 minimises the total violation of the state bounds and the energy
         budget subject to the input box; phase 2 returns the cheapest plan whose
-        violation is at most the phase-1 minimum (plus ``1e-9`` relative slack
-        for the solver). ``u`` is ``None`` if a solver failed.
+        violation is at most the phase-1 minimum plus a relative slack for the
+        solver (the first of `LEVEL_RTOLS` for which phase 2 succeeds; both in
+        scaled units, see `_Model`). When phase 2 fails for every slack, phase
+        1's own minimiser (a least-violation plan too) is returned with the note
+        "phase 1 only". ``u`` is ``None`` if phase 1 failed.
         """
         if self._phase is None:
             self._phase = self._build_phases()
         md, phase1, phase2, level = self._phase
-        md.x0.value, md.S.value = x0, S
+        md.set_data(x0, S)
         try:
             _quiet_solve(phase1)
-            if phase1.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
-                return None, f"phase 1: {phase1.status}"
-            vmin = max(0.0, float(phase1.value))
-            level.value = vmin + 1e-9 * max(1.0, vmin)
-            _quiet_solve(phase2)
         except (cp.error.SolverError, ValueError, ArithmeticError) as exc:
-            return None, str(exc)
-        if phase2.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or md.U.value is None:
-            # phase 1's own minimiser is a least-violation plan too
-            if md.U.value is None:
-                return None, f"phase 2: {phase2.status}"
-            return np.asarray(md.U.value, dtype=float).reshape(self.T, -1).copy(), "phase 1 only"
-        return np.asarray(md.U.value, dtype=float).reshape(self.T, -1).copy(), str(phase2.status)
+            return None, f"phase 1: {exc}"
+        u1 = md.plan_value()
+        if phase1.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or u1 is None:
+            return None, f"phase 1: {phase1.status}"
+        vmin = max(0.0, float(phase1.value))
+        for rtol in LEVEL_RTOLS:
+            level.value = vmin + rtol * max(1.0, vmin)
+            try:
+                _quiet_solve(phase2)
+            except (cp.error.SolverError, ValueError, ArithmeticError):
+                continue
+            u2 = md.plan_value()
+            if phase2.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and u2 is not None:
+                return u2, f"phase 2 {phase2.status} (level slack {rtol:g})"
+        return u1, "phase 1 only"
 
 
 def solve_naive(

@@ -1,0 +1,229 @@
+"""Train the learned adversary on `AdversaryEnv` with Stable-Baselines3.
+
+`train_adversary` trains PPO, SAC or TD3 on a registered adversary id with
+held-out evaluation windows (`holdout_windows`), a progress bar, TensorBoard
+logs, an `EvalCallback`, the saved model with its metadata and a learning
+curve PNG. SB3 and torch (the "rl" extra) are imported only when it runs.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.adversary_env import make_adversary_env
+from agents.curves import plot_learning_curve
+from agents.evaluation import evaluate_model
+from agents.policies import POLICY_PATH
+from agents.training import check_algo, learn_and_save, prepare_run
+
+__all__ = ["TrainResult", "default_hyperparams", "train_adversary"]
+
+
+def default_hyperparams(algo: str, mode: str = "one_shot") -> dict[str, Any]:
+    """Return the keyword arguments of the SB3 constructor used by default.
+
+    PPO (the recommended algorithm): `TanhMeanPolicy`, 256 steps per update,
+    minibatches of 64, 10 epochs, a learning rate decaying linearly from 3e-4
+    to 3e-5 over the run ("lr_decay", which `train_adversary` turns into SB3's
+    ``LinearSchedule``: the late, small steps settle the policy's direction);
+    one-shot episodes have one step, so ``gamma`` plays no role there (0.99
+    in sequential mode, with 2048 steps per update). SAC / TD3: SB3's
+    defaults with 1000 warm-up steps (TD3 adds Gaussian exploration noise of
+    0.1, set in `train_adversary`).
+
+    Args:
+        algo: "ppo", "sac" or "td3".
+        mode: "one_shot" or "sequential".
+
+    Returns:
+        A new dict (the policy under "policy", a class or ``"module:name"``).
+
+    Raises:
+        ValueError: on an unknown algorithm.
+
+    Example:
+        >>> default_hyperparams("ppo")["n_steps"]
+        256
+    """
+    check_algo(algo)
+    if algo == "ppo":
+        steps = 256 if mode == "one_shot" else 2048
+        return {
+            "policy": POLICY_PATH,
+            "n_steps": steps,
+            "batch_size": 64,
+            "n_epochs": 10,
+            "learning_rate": 3e-4,
+            "lr_decay": 0.1,
+            "gamma": 0.99,
+        }
+    return {"policy": "MlpPolicy", "learning_starts": 1000, "gamma": 0.99}
+
+
+@dataclass
+class TrainResult:
+    """What `train_adversary` wrote.
+
+    Attributes:
+        out: the run directory.
+        model_path: the final model (``model.zip``).
+        metadata_path: its metadata (``model.json``).
+        best_model_path: the best model of the evaluations (``best/best_model.zip``).
+        tensorboard_dir: the TensorBoard logs.
+        curve_path: the learning curve PNG.
+        evaluations_path: SB3's ``evaluations.npz`` of the `EvalCallback`.
+        metrics: final held-out metrics (see `evaluate_model`) and timings.
+    """
+
+    out: Path
+    model_path: Path
+    metadata_path: Path
+    best_model_path: Path
+    tensorboard_dir: Path
+    curve_path: Path
+    evaluations_path: Path
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+
+def _build_model(algo: str, env: Any, seed: int, out: Path, hyperparams: Any) -> Any:
+    """The SB3 model of ``algo`` on ``env`` with `default_hyperparams` and the overrides."""
+    from agents._extras import algo_class
+
+    base = env.unwrapped
+    params = default_hyperparams(algo, base.mode)
+    params.update(dict(hyperparams or {}))
+    policy = params.pop("policy")
+    decay = params.pop("lr_decay", None)
+    if decay is not None:
+        from stable_baselines3.common.utils import LinearSchedule
+
+        lr = float(params.get("learning_rate", 3e-4))
+        params["learning_rate"] = LinearSchedule(lr, float(decay) * lr, 1.0)
+    if isinstance(policy, str) and ":" in policy:
+        module, _, name = policy.partition(":")
+        policy = getattr(importlib.import_module(module), name)
+    if algo == "td3" and "action_noise" not in params:
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        k = base.action_space.shape[0]
+        params["action_noise"] = NormalActionNoise(np.zeros(k), 0.1 * np.ones(k))
+    return algo_class(algo)(
+        policy, env, seed=seed, verbose=0, tensorboard_log=str(out / "tb"), **params
+    )
+
+
+def _write_metadata(model_path: Path, best: Path, meta: Mapping[str, Any]) -> Path:
+    from agents.metadata import metadata_path
+
+    text = json.dumps(dict(meta), indent=2, default=float) + "\n"
+    file = metadata_path(model_path)
+    file.write_text(text, encoding="utf-8")
+    if best.is_file():
+        metadata_path(best).write_text(text, encoding="utf-8")
+    return file
+
+
+def _curve(out: Path, base: Any, env_id: str, algo: str, timesteps: int, victim: str) -> Path:
+    """The learning curve, with the optimum 1.0 where it is known (one-shot LQR cost in l2)."""
+    known = base.target_name == "cost" and base.norm == "l2" and base.mode == "one_shot"
+    optimum = 1.0 if known and type(base.victim).__name__ == "LQRController" else None
+    title = (
+        f"{env_id}: {victim} victim, {base.target_name}, "
+        f"delta={base.delta:g} ({algo}, {timesteps} steps)"
+    )
+    return plot_learning_curve(out, title=title, optimum=optimum)
+
+
+def train_adversary(
+    env_id: str = "BatteryAdv/AdversaryARIMA-OneShot-v0",
+    *,
+    algo: str = "ppo",
+    timesteps: int = 100_000,
+    out: Any = "runs/adversary",
+    delta: float | None = None,
+    norm: str | None = None,
+    victim: str | None = None,
+    target: str | None = None,
+    mode: str | None = None,
+    seed: int = 0,
+    eval_freq: int | None = None,
+    n_eval_episodes: int = 20,
+    final_episodes: int | None = 100,
+    data_path: Any = None,
+    env_kwargs: Mapping[str, Any] | None = None,
+    hyperparams: Mapping[str, Any] | None = None,
+    threads: int = 1,
+    progress: bool = True,
+) -> TrainResult:
+    """Train an SB3 adversary on a registered `AdversaryEnv` id and write the run to ``out``.
+
+    Writes ``model.zip`` and ``model.json`` (metadata for `LearnedAttack`),
+    ``best/best_model.zip`` (best evaluation), ``tb/`` (TensorBoard),
+    ``eval/evaluations.npz`` (the `EvalCallback` on the held-out windows),
+    ``train.monitor.csv`` (training episodes) and ``learning_curve.png``.
+
+    Args:
+        env_id: the adversary id (see `ADVERSARY_ENV_IDS`).
+        algo: "ppo" (default), "sac" or "td3".
+        timesteps: total environment steps (>= 1).
+        out: the run directory (created).
+        delta: the budget (None: the id's).
+        norm: the budget's norm (None: the id's).
+        victim: "lqr" or "mpc" (None: the id's).
+        target: "cost", "max_u", "min_u" or "l1_u" (None: the id's).
+        mode: "one_shot" or "sequential" (None: the id's).
+        seed: seeds the algorithm and both envs (>= 0).
+        eval_freq: steps between evaluations (default ``timesteps // 20``).
+        n_eval_episodes: held-out episodes per evaluation.
+        final_episodes: held-out episodes of the final evaluation (None: every
+            held-out window, in order).
+        data_path: the PJM data, for PJM ids.
+        env_kwargs: more keyword arguments of the inner env.
+        hyperparams: overrides of `default_hyperparams`.
+        threads: torch threads (``torch.set_num_threads``, process-wide).
+        progress: show a tqdm bar on stderr.
+
+    Returns:
+        The `TrainResult`.
+
+    Raises:
+        ValueError: on an unknown algorithm, a negative seed, a count below 1
+            or a bad argument of the env.
+        ImportError: if the "rl" extra is missing.
+    """
+    from agents.metadata import adversary_metadata
+
+    timesteps, seed, out = prepare_run(algo, timesteps, seed, threads, out)
+    from stable_baselines3.common.monitor import Monitor
+
+    overrides = {"delta": delta, "norm": norm, "victim": victim, "target": target, "mode": mode}
+    make = dict(data_path=data_path, env_kwargs=env_kwargs, **overrides)
+    train_env = Monitor(make_adversary_env(env_id, split="train", **make), str(out / "train"))
+    eval_env = Monitor(make_adversary_env(env_id, split="eval", **make))
+    train_env.reset(seed=seed)
+    eval_env.reset(seed=seed + 1)
+    base = train_env.unwrapped
+    model = _build_model(algo, train_env, seed, out, hyperparams)
+    evals = dict(eval_freq=eval_freq, n_eval_episodes=n_eval_episodes, progress=progress)
+    train_seconds, model_path = learn_and_save(
+        model, eval_env, timesteps, out, tb_log_name=algo, **evals
+    )
+    metrics = evaluate_model(model, eval_env.unwrapped, episodes=final_episodes, seed=seed + 2)
+    metrics.update(train_seconds=train_seconds, timesteps=timesteps)
+    meta = adversary_metadata(
+        base, algo=algo, env_id=env_id, timesteps=timesteps, seed=seed, eval=metrics
+    )
+    best = out / "best" / "best_model.zip"
+    meta_file = _write_metadata(model_path, best, meta)
+    curve = _curve(out, base, env_id, algo, timesteps, meta["victim"])
+    train_env.close()
+    eval_env.close()
+    evals_file = out / "eval" / "evaluations.npz"
+    return TrainResult(out, model_path, meta_file, best, out / "tb", curve, evals_file, metrics)

@@ -1,0 +1,152 @@
+"""`train_controller`: train the RL battery controller (the second victim) with SB3.
+
+It trains on the clean env the way RL code uses a registered env (see
+`make_controller_env`), holds ARIMA seeds 1 .. 100 out for evaluation and
+writes the model with its metadata (for `RLController`), logs and a curve.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from agents.closed_loop import clean_costs
+from agents.curves import plot_learning_curve
+from agents.rl_policy import CONTROLLER_FORMAT, RLController, make_controller_env
+from agents.training import learn_and_save, prepare_run
+
+__all__ = ["ControllerTrainResult", "train_controller"]
+
+
+@dataclass
+class ControllerTrainResult:
+    """What `train_controller` wrote: the model, its metadata, logs and held-out metrics."""
+
+    out: Path
+    model_path: Path
+    metadata_path: Path
+    tensorboard_dir: Path
+    curve_path: Path
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+
+def _metadata(
+    env: Any,
+    algo: str,
+    env_id: str,
+    env_kwargs: Mapping[str, Any],
+    reward_scale: float,
+    timesteps: int,
+    seed: int,
+) -> dict[str, Any]:
+    """The controller's metadata file content (what `RLController` reads)."""
+    base = env.unwrapped
+    return {
+        "format": CONTROLLER_FORMAT,
+        "algo": algo,
+        "env_id": env_id,
+        "env_kwargs": {k: v for k, v in env_kwargs.items() if isinstance(v, (int, float, str))},
+        "system": {k: getattr(base.system, k).tolist() for k in "ABCQR"},
+        "window": base.forecast_horizon,
+        "episode_length": base.episode_length,
+        "u_min": base.u_min.tolist(),
+        "u_max": base.u_max.tolist(),
+        "normalisation": env.get_wrapper_attr("normalizer").params,
+        "reward_scale": reward_scale,
+        "timesteps": timesteps,
+        "seed": seed,
+    }
+
+
+def train_controller(
+    env_id: str = "BatteryAdv/BatteryStorageARIMA-v0",
+    *,
+    algo: str = "ppo",
+    timesteps: int = 250_000,
+    out: Any = "runs/controller",
+    seed: int = 0,
+    reward_scale: float = 0.01,
+    eval_freq: int | None = None,
+    n_eval_episodes: int = 10,
+    hyperparams: Mapping[str, Any] | None = None,
+    threads: int = 1,
+    progress: bool = True,
+    **env_kwargs: Any,
+) -> ControllerTrainResult:
+    """Train an SB3 battery controller on the clean env (`make_controller_env`).
+
+    ARIMA seeds ``1 .. 100`` are held out for evaluation; training draws seeds
+    from ``100000`` on. Writes ``model.zip`` and ``model.json`` (for
+    `RLController`), ``tb/``, ``eval/evaluations.npz``, ``train.monitor.csv``
+    and ``learning_curve.png`` into ``out``.
+
+    Args:
+        env_id: the battery id (default the ARIMA one, ``T = 50``, ``u`` in [1, 5]).
+        algo: "ppo" (default: about 1000 steps/s here, SAC about 20), "sac" or "td3".
+        timesteps: environment steps.
+        out: the run directory.
+        seed: seeds the algorithm and the envs.
+        reward_scale: multiplies the env's reward for learning.
+        eval_freq: steps between evaluations (default ``timesteps // 20``).
+        n_eval_episodes: held-out episodes per evaluation.
+        hyperparams: SB3 constructor overrides.
+        threads: torch threads.
+        progress: a tqdm bar.
+        **env_kwargs: passed to ``gymnasium.make``.
+
+    Returns:
+        The `ControllerTrainResult`; ``metrics`` holds the mean episode cost
+        ``J`` on the held-out seeds 1 .. 10 next to the MPC's, and the mean and
+        median over those seeds of the RL / MPC cost ratio.
+
+    Raises:
+        ValueError: on an unknown algorithm, a negative seed or a count below 1.
+        ImportError: if the "rl" extra is missing.
+    """
+    from agents._extras import algo_class
+
+    timesteps, seed, out = prepare_run(algo, timesteps, seed, threads, out)
+    from stable_baselines3.common.monitor import Monitor
+
+    train_env = Monitor(
+        make_controller_env(
+            env_id, reward_scale=reward_scale, windows=range(100_000, 2**32), **env_kwargs
+        ),
+        str(out / "train"),
+    )
+    eval_env = Monitor(
+        make_controller_env(env_id, reward_scale=reward_scale, windows=range(1, 101), **env_kwargs)
+    )
+    train_env.reset(seed=seed)
+    eval_env.reset(seed=seed + 1)
+    params: dict[str, Any] = {"learning_starts": 1000} if algo in ("sac", "td3") else {}
+    params.update(dict(hyperparams or {}))
+    model = algo_class(algo)(
+        "MlpPolicy", train_env, seed=seed, verbose=0, tensorboard_log=str(out / "tb"), **params
+    )
+    seconds, model_path = learn_and_save(
+        model,
+        eval_env,
+        timesteps,
+        out,
+        eval_freq=eval_freq,
+        n_eval_episodes=n_eval_episodes,
+        progress=progress,
+        tb_log_name=algo,
+    )
+    meta = _metadata(train_env, algo, env_id, env_kwargs, reward_scale, timesteps, seed)
+    meta["train_seconds"] = seconds
+    meta_path = model_path.with_suffix(".json")
+    meta_path.write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
+    controller = RLController(model, metadata=meta)
+    metrics = clean_costs(controller, env_id, seeds=range(1, 11), **env_kwargs)
+    metrics.update(train_seconds=seconds, timesteps=timesteps)
+    meta["eval"] = metrics
+    meta_path.write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
+    curve = plot_learning_curve(out, title=f"{env_id} controller ({algo})")
+    train_env.close()
+    eval_env.close()
+    return ControllerTrainResult(out, model_path, meta_path, out / "tb", curve, metrics)

@@ -1,0 +1,149 @@
+"""Evaluating a trained adversary: on its env's held-out windows, and next to other attacks.
+
+`evaluate_model` runs the deterministic policy on an `AdversaryEnv`'s
+held-out windows; `compare_attacks` scores a model file with the package's
+`evaluate` next to the baselines of a `ReportSetting` (the README's settings).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from agents.adversary_env import held_out_series
+from battery_adv_env._validation import check_nonnegative_int, check_positive_int
+
+__all__ = ["ReportSetting", "compare_attacks", "evaluate_model"]
+
+
+def evaluate_model(
+    model: Any, env: Any, *, episodes: int | None = 100, seed: int = 0
+) -> dict[str, Any]:
+    """Run the deterministic policy on an `AdversaryEnv`'s windows; return mean metrics.
+
+    Args:
+        model: anything with SB3's ``predict``.
+        env: the `AdversaryEnv` (its ``windows`` are used in order).
+        episodes: number of episodes (None: one per window; at most all windows).
+        seed: the reset seed of the first episode.
+
+    Returns:
+        A dict with "episodes", "mean_reward" (per episode), "mean_increase"
+        (raw), "mean_target_before", "mean_target_after" and "reward_scale".
+
+    Raises:
+        ValueError: if ``seed`` is negative or ``episodes`` below 1.
+        TypeError: if ``seed`` or ``episodes`` is not an integer.
+    """
+    seed = check_nonnegative_int(seed, "seed")
+    if episodes is not None:
+        episodes = check_positive_int(episodes, "episodes")
+    base = getattr(env, "unwrapped", env)
+    windows = list(base.windows) if base.windows is not None else None
+    count = len(windows) if episodes is None and windows is not None else (episodes or 100)
+    if windows is not None:
+        count = min(count, len(windows))
+    rewards, increases, before, after = [], [], [], []
+    for i in range(count):
+        options = {"window": windows[i]} if windows is not None else None
+        obs, info = base.reset(seed=seed + i, options=options)
+        total, done = 0.0, False
+        while not done:
+            action, _ = model.predict(obs, deterministic=True)
+            obs, reward, done, _, info = base.step(action)
+            total += float(reward)
+        rewards.append(total)
+        increases.append(info["increase"])
+        before.append(info["target_before"])
+        after.append(info["target_after"])
+    return {
+        "episodes": count,
+        "mean_reward": float(np.mean(rewards)),
+        "mean_increase": float(np.mean(increases)),
+        "mean_target_before": float(np.mean(before)),
+        "mean_target_after": float(np.mean(after)),
+        "reward_scale": float(base.reward_scale),
+    }
+
+
+@dataclass(frozen=True)
+class ReportSetting:
+    """One row group of the README's adversary table.
+
+    Attributes:
+        name: short label, also the run's directory name.
+        env_id: the adversary id.
+        overrides: `AdversaryEnv` arguments.
+        timesteps: training steps (chosen to stay under 10 minutes on one core).
+        dataset: "arima" or "pjm" (the held-out series of the comparison).
+        baselines: attacks of the evaluation registry compared with "learned".
+        metric: the column compared ("cost_increase" or "max_u").
+    """
+
+    name: str
+    env_id: str
+    overrides: Mapping[str, Any]
+    timesteps: int
+    dataset: str
+    baselines: tuple[str, ...]
+    metric: str
+
+
+def compare_attacks(
+    model_path: Any,
+    setting: ReportSetting,
+    *,
+    data_path: Any = None,
+    pgd_steps: int = 20,
+) -> dict[str, Any]:
+    """Compare a trained model with the setting's baselines on held-out series via `evaluate`.
+
+    Args:
+        model_path: the model ``.zip`` (a file you trained: it is unpickled).
+        setting: the `ReportSetting`.
+        data_path: the PJM data.
+        pgd_steps: the steps of the PGD comparison on max-u settings (>= 1).
+
+    Returns:
+        A dict with the setting's numbers: "n", "delta", per attack the mean
+        metric ("learned", the baselines, "original"; "max_u_pgd" for PGD with
+        ``pgd_steps`` steps on max-u settings), and for cost settings
+        "optimum" (``delta^2 lambda1``), "fraction" (mean learned / optimum),
+        "min_fraction" and "below_90" (series under 90 % of the optimum).
+    """
+    from agents.learned_attack import LEARNED_ATTACK
+    from battery_adv_env.evaluation import evaluate, paper_protocol
+
+    pgd_steps = check_positive_int(pgd_steps, "pgd_steps")
+    proto = paper_protocol().datasets[setting.dataset]
+    series = held_out_series(setting.dataset, data_path)
+    victim = setting.overrides.get("victim", "lqr")
+    delta = float(setting.overrides["delta"])
+    common: dict[str, Any] = {
+        "deltas": [delta],
+        "controller": victim,
+        "dataset": setting.dataset,
+        "attack_options": {"learned_model": str(model_path)},
+    }
+    if victim == "mpc":
+        common["controller_options"] = {"u_min": proto.u_min, "u_max": proto.u_max}
+    frame = evaluate(series, attacks=[LEARNED_ATTACK, *setting.baselines], **common)
+    means = frame.groupby("attack")[setting.metric].mean()
+    row: dict[str, Any] = {"setting": setting.name, "n": len(series), "delta": delta}
+    row.update({a: float(v) for a, v in means.items()})
+    if setting.metric == "max_u":
+        pgd = evaluate(series, attacks=["max_u"], method="pgd", steps=pgd_steps, **common)
+        row["max_u_pgd"] = float(pgd[pgd["attack"] == "max_u"]["max_u"].mean())
+    else:
+        from battery_adv_env import InputDrivenSystem
+
+        lam1, _ = InputDrivenSystem.paper().lift(series.horizon).dominant_eig()
+        row["optimum"] = float(delta**2 * lam1)
+        row["fraction"] = row["learned"] / row["optimum"]
+        fractions = frame[frame["attack"] == "learned"]["cost_increase"] / row["optimum"]
+        row["min_fraction"] = float(fractions.min())
+        row["below_90"] = int((fractions < 0.9).sum())
+    return row

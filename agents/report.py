@@ -1,0 +1,174 @@
+"""The README's adversary report: train every setting, compare, write the table and curves.
+
+`REPORT_SETTINGS` are the README's settings (one-shot against the LQR on
+ARIMA and PJM, where the optimum ``delta^2 lambda1`` is known, and max u
+against the box-constrained MPC next to the gradient attack);
+`adversary_report` trains and compares them, `render_report` writes the table.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from agents.adversary import train_adversary
+from agents.evaluation import ReportSetting, compare_attacks
+from battery_adv_env._validation import check_nonnegative_int, check_positive_int
+
+__all__ = ["REPORT_SETTINGS", "adversary_report", "render_report"]
+
+#: The settings of `adversary_report`.
+REPORT_SETTINGS: dict[str, ReportSetting] = {
+    "arima-lqr-cost": ReportSetting(
+        "arima-lqr-cost",
+        "BatteryAdv/AdversaryARIMA-OneShot-v0",
+        {"delta": 1.0},
+        120_000,
+        "arima",
+        ("cost", "random"),
+        "cost_increase",
+    ),
+    "pjm-lqr-cost": ReportSetting(
+        "pjm-lqr-cost",
+        "BatteryAdv/AdversaryPJM-OneShot-v0",
+        {"delta": 7.0},
+        180_000,
+        "pjm",
+        ("cost", "random"),
+        "cost_increase",
+    ),
+    "pjm-mpc-max_u": ReportSetting(
+        "pjm-mpc-max_u",
+        "BatteryAdv/AdversaryPJM-OneShot-v0",
+        {"delta": 7.0, "victim": "mpc", "target": "max_u"},
+        120_000,
+        "pjm",
+        ("max_u", "random"),
+        "max_u",
+    ),
+    "arima-mpc-max_u": ReportSetting(
+        "arima-mpc-max_u",
+        "BatteryAdv/AdversaryARIMA-OneShot-v0",
+        {"delta": 1.0, "victim": "mpc", "target": "max_u"},
+        120_000,
+        "arima",
+        ("max_u", "random"),
+        "max_u",
+    ),
+}
+
+
+def adversary_report(
+    out: Any = "results/adversary",
+    *,
+    settings: Sequence[str] | None = None,
+    timesteps: int | None = None,
+    algo: str = "ppo",
+    data_path: Any = None,
+    seed: int = 0,
+    threads: int = 1,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Train every setting of `REPORT_SETTINGS` and write the README table and curves.
+
+    For each setting: `train_adversary` into ``out/<name>`` (its learning
+    curve is ``out/<name>/learning_curve.png``), then `compare_attacks` on the
+    held-out series. Writes ``out/adversary_report.md`` and ``.json``.
+
+    Args:
+        out: the output directory.
+        settings: names of `REPORT_SETTINGS` (default: all).
+        timesteps: training steps for every setting (default: each setting's own).
+        algo: the algorithm.
+        data_path: the PJM data.
+        seed: the training seed.
+        threads: torch threads.
+        progress: tqdm bars.
+
+    Returns:
+        A dict with "rows" (one per setting), "markdown" and "files".
+
+    Raises:
+        ValueError: on an unknown setting name or a negative seed.
+    """
+    seed = check_nonnegative_int(seed, "seed")
+    if timesteps is not None:
+        timesteps = check_positive_int(timesteps, "timesteps")
+    names = list(REPORT_SETTINGS) if settings is None else list(settings)
+    unknown = [n for n in names if n not in REPORT_SETTINGS]
+    if unknown:
+        raise ValueError(f"`settings` must be in {sorted(REPORT_SETTINGS)}, got {unknown}")
+    out = Path(out)
+    rows, curves = [], {}
+    for name in names:
+        setting = REPORT_SETTINGS[name]
+        result = train_adversary(
+            setting.env_id,
+            algo=algo,
+            timesteps=timesteps or setting.timesteps,
+            out=out / name,
+            seed=seed,
+            data_path=data_path,
+            threads=threads,
+            progress=progress,
+            **setting.overrides,
+        )
+        row = compare_attacks(result.model_path, setting, data_path=data_path)
+        row.update(
+            train_seconds=result.metrics["train_seconds"],
+            timesteps=result.metrics["timesteps"],
+        )
+        rows.append(row)
+        curves[name] = result.curve_path
+    markdown = render_report(rows, curves, relative_to=out)
+    (out / "adversary_report.md").write_text(markdown, encoding="utf-8")
+    (out / "adversary_report.json").write_text(
+        json.dumps(rows, indent=2, default=float) + "\n", encoding="utf-8"
+    )
+    files = {"markdown": out / "adversary_report.md", "json": out / "adversary_report.json"}
+    return {"rows": rows, "markdown": markdown, "files": {**files, **curves}}
+
+
+def render_report(
+    rows: Sequence[Mapping[str, Any]], curves: Mapping[str, Path], *, relative_to: Path
+) -> str:
+    """Return the Markdown table and curve links of `adversary_report`'s rows.
+
+    Args:
+        rows: the rows of `compare_attacks` with "train_seconds" and "timesteps".
+        curves: the learning-curve PNG of each setting.
+        relative_to: the directory the links are relative to.
+
+    Returns:
+        The Markdown text.
+    """
+    lines = [
+        "| setting | held-out series | delta | learned | optimum / gradient | random | "
+        "learned / optimum | train |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        minutes = f"{r['train_seconds'] / 60:.1f} min, {r['timesteps'] // 1000}k steps"
+        if "optimum" in r:
+            lines.append(
+                f"| {r['setting']}: Delta J vs LQR | {r['n']} | {r['delta']:g} | "
+                f"{r['learned']:.4g} | {r['optimum']:.4g} (Thm 1) | {r['random']:.4g} | "
+                f"{100 * r['fraction']:.1f} % (min {100 * r['min_fraction']:.1f} %, "
+                f"{r['below_90']}/{r['n']} below 90 %) | {minutes} |"
+            )
+        else:
+            lines.append(
+                f"| {r['setting']}: max u vs MPC | {r['n']} | {r['delta']:g} | "
+                f"{r['learned']:.4g} | FGSM {r['max_u']:.4g}, PGD {r['max_u_pgd']:.4g} | "
+                f"{r['random']:.4g} (clean {r['original']:.4g}) | - | {minutes} |"
+            )
+    lines.append("")
+    for name, path in curves.items():
+        try:
+            rel = Path(path).relative_to(relative_to)
+        except ValueError:
+            rel = Path(path)
+        lines.append(f"![{name}]({rel.as_posix()})")
+    return "\n".join(lines) + "\n"

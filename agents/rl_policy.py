@@ -1,0 +1,298 @@
+"""The RL battery controller (the second victim): its env stack and the policy wrapper.
+
+`make_controller_env` builds the env RL code trains on: ``gymnasium.make(
+"BatteryAdv/BatteryStorageARIMA-v0")`` wrapped in ``FlattenObservation``, a
+fixed affine normalisation (``TransformObservation``, `ObservationNormalizer`),
+``RescaleAction`` to ``[-1, 1]`` and a reward scale (``TransformReward``).
+`RLController` wraps a trained policy with the `Controller`-like
+``act(observation)`` on the env's raw Dict observation.
+
+Model files hold pickles: load only models you trained or trust.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from agents.model_files import read_json
+
+__all__ = [
+    "CONTROLLER_FORMAT",
+    "ObservationNormalizer",
+    "RLController",
+    "controller_space",
+    "make_controller_env",
+]
+
+#: The ``format`` field of a controller's metadata file.
+CONTROLLER_FORMAT = "battery-adv-controller/1"
+
+
+def controller_space(n: int, H: int, p: int, T: int) -> spaces.Dict:
+    """Return `BatteryStorageEnv`'s Dict observation space (its flattening order is the env's).
+
+    Args:
+        n: the state dimension.
+        H: the forecast window.
+        p: the forecast dimension.
+        T: the episode length (the bound of "time").
+
+    Returns:
+        The ``Dict`` space with "state", "forecast" and "time".
+    """
+    return spaces.Dict(
+        {
+            "state": spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float64),
+            "forecast": spaces.Box(-np.inf, np.inf, shape=(H, p), dtype=np.float64),
+            "time": spaces.Box(0, T, shape=(1,), dtype=np.int64),
+        }
+    )
+
+
+class ObservationNormalizer:
+    """The fixed affine map from the flattened Dict observation to the policy's input.
+
+    ``state / state_scale``, ``(forecast - loc) / scale``, ``time / T``, clipped
+    to ``[-clip, clip]``, as float32; the entries follow
+    ``gymnasium.spaces.flatten`` of the env's Dict space (keys sorted:
+    forecast, state, time).
+
+    Args:
+        space: the env's Dict observation space.
+        loc: subtracted from the forecast.
+        scale: divides the centred forecast (> 0).
+        state_scale: divides the state (> 0).
+        clip: bound of the outputs.
+
+    Example:
+        >>> space = controller_space(1, 2, 1, 4)
+        >>> norm = ObservationNormalizer(space, loc=1.0, scale=2.0, state_scale=4.0)
+        >>> obs = {"state": [2.0], "forecast": [[3.0], [5.0]], "time": [1]}
+        >>> norm(spaces.flatten(space, obs)).tolist()  # forecast, state, time
+        [1.0, 2.0, 0.5, 0.25]
+    """
+
+    def __init__(
+        self,
+        space: spaces.Dict,
+        *,
+        loc: float = 0.0,
+        scale: float = 1.0,
+        state_scale: float = 1.0,
+        clip: float = 100.0,
+    ) -> None:
+        self.space = space
+        n = space["state"].shape[0]
+        H, p = space["forecast"].shape
+        T = float(space["time"].high.reshape(-1)[0])
+        shift = {"state": np.zeros(n), "forecast": np.full((H, p), loc), "time": np.zeros(1)}
+        div = {
+            "state": np.full(n, state_scale),
+            "forecast": np.full((H, p), scale),
+            "time": np.full(1, T),
+        }
+        self.shift = spaces.flatten(space, shift).astype(np.float64)
+        self.div = spaces.flatten(space, div).astype(np.float64)
+        self.clip = float(clip)
+        self.params = {"loc": loc, "scale": scale, "state_scale": state_scale, "clip": clip}
+
+    def __call__(self, flat: np.ndarray) -> np.ndarray:
+        """Return the normalised float32 observation for a flattened one."""
+        out = (np.asarray(flat, dtype=np.float64) - self.shift) / self.div
+        return np.clip(out, -self.clip, self.clip).astype(np.float32)
+
+    def observation_space(self) -> spaces.Box:
+        """The normalised observation space, ``Box(-clip, clip, (d,), float32)``."""
+        return spaces.Box(-self.clip, self.clip, shape=self.shift.shape, dtype=np.float32)
+
+
+class _PinWindows(gym.Wrapper):
+    """Draw ``options["window"]`` from a sequence of pins at every reset (seeded)."""
+
+    def __init__(self, env: gym.Env, windows: Sequence[Any]) -> None:
+        super().__init__(env)
+        self.windows = windows
+        self._rng = np.random.default_rng(0)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> Any:
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        options = dict(options or {})
+        if options.get("window") is None:
+            options["window"] = self.windows[int(self._rng.integers(len(self.windows)))]
+        return self.env.reset(seed=seed, options=options)
+
+
+#: Normalisation of the registered ids (the adversary ids use the same constants).
+_NORMALISATION = {
+    "BatteryAdv/BatteryStorageARIMA-v0": {"loc": 1.0, "scale": 2.0, "state_scale": 2.0},
+    "BatteryAdv/BatteryStorage-v0": {"loc": 15.5, "scale": 2.6, "state_scale": 2.6},
+}
+
+
+def make_controller_env(
+    env_id: str = "BatteryAdv/BatteryStorageARIMA-v0",
+    *,
+    reward_scale: float = 0.01,
+    windows: Sequence[Any] | None = None,
+    normalisation: Mapping[str, float] | None = None,
+    **env_kwargs: Any,
+) -> gym.Env:
+    """Return the RL training env: ``gymnasium.make(env_id)`` and the standard wrappers.
+
+    ``FlattenObservation`` -> ``TransformObservation`` (`ObservationNormalizer`)
+    -> ``RescaleAction(-1, 1)`` -> ``TransformReward(r * reward_scale)``, with
+    ``windows`` (pins of ``options["window"]``) drawn at each reset when given.
+
+    The reward stays the true ``-(x' Q x + u' R u)``, scaled: ARIMA series
+    whose demand leaves the power limits ``[1, 5]`` cost up to 1e6 per episode
+    whatever the controller does, so the rewards span six orders of magnitude
+    (a monotone squashing such as ``-log(1 + c_t)`` was tried and learned a
+    worse controller on the true cost).
+
+    Args:
+        env_id: a `BatteryStorageEnv` id.
+        reward_scale: multiplies the env's reward ``-(x' Q x + u' R u)`` (>= 0).
+        windows: the demand windows to draw from (e.g. held-out ARIMA seeds).
+        normalisation: {"loc", "scale", "state_scale"} (default: the id's constants).
+        **env_kwargs: passed to ``gymnasium.make``.
+
+    Returns:
+        The wrapped env; ``env.get_wrapper_attr("normalizer")`` is its `ObservationNormalizer`.
+
+    Example:
+        >>> env = make_controller_env()
+        >>> env.observation_space.shape, env.action_space.low.tolist()
+        ((52,), [-1.0])
+    """
+    from gymnasium.wrappers import (
+        FlattenObservation,
+        RescaleAction,
+        TransformObservation,
+        TransformReward,
+    )
+
+    import battery_adv_env.envs  # noqa: F401  (registers the ids)
+
+    env = gym.make(env_id, **env_kwargs)
+    if windows is not None:
+        env = _PinWindows(env, windows)
+    norm_kw = dict(_NORMALISATION.get(env_id, {}) if normalisation is None else normalisation)
+    normalizer = ObservationNormalizer(env.observation_space, **norm_kw)
+    env = FlattenObservation(env)
+    env = TransformObservation(env, normalizer, normalizer.observation_space())
+    env.normalizer = normalizer
+    env = RescaleAction(env, -1.0, 1.0)
+    from battery_adv_env._validation import check_nonnegative
+
+    scale = check_nonnegative(reward_scale, "reward_scale")
+    return TransformReward(env, lambda r: scale * r)
+
+
+class RLController:
+    """A trained SB3 battery policy with the `Controller`-like ``act(observation)``.
+
+    ``act`` flattens and normalises the env's Dict observation exactly as
+    `make_controller_env` does, takes the policy's deterministic action in
+    ``[-1, 1]`` and maps it back to the power limits ``[u_min, u_max]``.
+
+    Loading a model file unpickles it (runs code from the file): give only
+    paths to models you trained or trust.
+
+    Args:
+        model: a ``.zip`` saved by `train_controller` (with ``model.json`` next
+            to it) or a loaded model with ``predict``.
+        metadata: the dict `train_controller` writes (default: read from the
+            file next to ``model``).
+
+    Attributes:
+        system: the plant (`InputDrivenSystem`).
+        horizon: the forecast window ``H`` the policy reads.
+        u_min, u_max: the power limits, shape ``(m,)``.
+
+    Raises:
+        TypeError: if ``model`` is neither a path nor has ``predict``.
+        ValueError: on bad metadata.
+        ModelFileError: if the metadata file is not JSON or the model file not
+            an SB3 model (a `ValueError`; the message names the file).
+        FileNotFoundError: if a file is missing.
+    """
+
+    def __init__(self, model: Any, *, metadata: Mapping[str, Any] | None = None) -> None:
+        from battery_adv_env import InputDrivenSystem
+
+        self.model_path: Path | None = None
+        if isinstance(model, (str, Path)):
+            self.model_path = Path(model)
+            if metadata is None:
+                file = self.model_path.with_suffix(".json")
+                if not file.is_file():
+                    raise FileNotFoundError(f"`model` has no metadata file {str(file)!r}")
+                metadata = read_json(file, "controller metadata")
+        elif not callable(getattr(model, "predict", None)):
+            raise TypeError(
+                f"`model` must be a model path or have predict(), got {type(model).__name__}"
+            )
+        if not isinstance(metadata, Mapping) or metadata.get("format") != CONTROLLER_FORMAT:
+            file = self.model_path.with_suffix(".json") if self.model_path else None
+            where = f" (from {str(file)!r})" if file is not None else ""
+            raise ValueError(
+                f"`metadata`{where} must have format {CONTROLLER_FORMAT!r}, got {metadata!r}"
+            )
+        self.metadata = dict(metadata)
+        meta = self.metadata
+        self.system = InputDrivenSystem(*(meta["system"][k] for k in "ABCQR"))
+        self.horizon = int(meta["window"])
+        self.episode_length = int(meta["episode_length"])
+        self.u_min = np.asarray(meta["u_min"], dtype=float)
+        self.u_max = np.asarray(meta["u_max"], dtype=float)
+        space = controller_space(self.system.n, self.horizon, self.system.p, self.episode_length)
+        self.normalizer = ObservationNormalizer(space, **meta["normalisation"])
+        if self.model_path is not None:
+            from agents._extras import load_model
+
+            model = load_model(self.model_path, meta["algo"])
+        self.model = model
+
+    def __repr__(self) -> str:
+        return f"RLController(horizon={self.horizon}, algo={self.metadata.get('algo')!r})"
+
+    def reset(self) -> None:
+        """Nothing to forget (the policy is memoryless); kept for the controller interface."""
+
+    def policy_input(self, observation: Mapping[str, Any]) -> np.ndarray:
+        """Return the normalised flat observation the policy reads, shape ``(d,)``."""
+        try:
+            obs = {
+                "state": np.asarray(observation["state"], dtype=float).reshape(-1),
+                "forecast": np.asarray(observation["forecast"], dtype=float).reshape(
+                    self.horizon, self.system.p
+                ),
+                "time": np.asarray(observation["time"]).reshape(1),
+            }
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(
+                "`observation` must be a dict with 'state', 'forecast' (shape "
+                f"({self.horizon}, {self.system.p})) and 'time', got {observation!r}"
+            ) from exc
+        return self.normalizer(spaces.flatten(self.normalizer.space, obs))
+
+    def to_power(self, action: Any) -> np.ndarray:
+        """Map a policy action in ``[-1, 1]^m`` to ``[u_min, u_max]`` (undo ``RescaleAction``)."""
+        a = np.clip(np.asarray(action, dtype=float).reshape(-1), -1.0, 1.0)
+        return self.u_min + 0.5 * (a + 1.0) * (self.u_max - self.u_min)
+
+    def act(self, observation: Mapping[str, Any]) -> np.ndarray:
+        """Return ``u_t`` (shape ``(m,)``) for the env's Dict observation.
+
+        Raises:
+            ValueError: if the observation lacks a key or has the wrong shapes.
+        """
+        action, _ = self.model.predict(self.policy_input(observation), deterministic=True)
+        return self.to_power(action)

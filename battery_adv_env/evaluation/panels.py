@@ -1,0 +1,220 @@
+"""Panels shared by the figures: box plots with p-values, labelled time axes, one legend.
+
+`box_panel` draws one box per attack and budget, writes the p-values above
+the axes (never on the data) and marks a box of (near) zero spread with a
+diamond; `time_axis` / `style_time_axis` label the time axes with their unit;
+`figure_legend` puts one legend above all panels; `new_figure` returns a
+constrained-layout `Figure` on an Agg canvas and `save_figure` writes it.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+__all__ = [
+    "DATASET_LABELS",
+    "STYLES",
+    "UNITS",
+    "attack_label",
+    "box_panel",
+    "figure_legend",
+    "is_flat",
+    "new_figure",
+    "save_figure",
+    "style_time_axis",
+    "time_axis",
+    "unit_of",
+]
+
+DATASET_LABELS = {"arima": "ARIMA", "pjm": "PJM electricity"}
+#: dataset -> unit of demand and power (the ARIMA series are unitless).
+UNITS = {"pjm": "GW", "arima": "a.u."}
+STYLES = ["-", "--", "-.", ":", (0, (3, 1, 1, 1)), (0, (5, 2))]
+
+
+def attack_label(attack: str) -> str:
+    """Return the display name of an attack (its registry label)."""
+    from battery_adv_env.evaluation.registry import ATTACKS
+
+    if attack == "original":
+        return "Original"
+    spec = ATTACKS.get(attack)
+    return spec.label if spec is not None else attack
+
+
+def unit_of(dataset: str) -> str:
+    """Return the unit of a dataset's demand and power ("GW" for PJM, "a.u." otherwise)."""
+    return UNITS.get(dataset, "a.u.")
+
+
+def is_flat(vals: np.ndarray, values: np.ndarray, log: bool) -> bool:
+    """Return True if the box of ``vals`` would be under 1% of the panel's span (``values``)."""
+    if log:
+        vals, values = np.log10(vals[vals > 0]), np.log10(values[values > 0])
+        if vals.size == 0:
+            return False
+    q1, q3 = np.percentile(vals, [25, 75])
+    span = float(np.ptp(values)) if values.size else 0.0
+    return bool(q3 - q1 <= 0.01 * span)
+
+
+def box_panel(
+    ax: Any,
+    part: pd.DataFrame,
+    attacks: list[str],
+    deltas: list[float],
+    metric: str,
+    pvals: Mapping,
+    *,
+    log: bool,
+    colors: list,
+) -> None:
+    """Draw one box per attack and delta (one `boxplot` call for all), with p-value labels.
+
+    A box of (near) zero spread (its quartiles within 1% of the panel's span)
+    gets a diamond at its median, so that it stays visible;
+    the p-values are written just above the axes, at their box's position.
+    """
+    width = 0.8 / len(attacks)
+    orig = part[part["attack"] == "original"].sort_values("series")[metric].to_numpy(float)
+    data, positions, face, labels = [], [], [], []
+    for i, delta in enumerate(deltas):
+        for k, attack in enumerate(attacks):
+            if attack == "original":
+                vals = orig
+            else:
+                sel = part[(part["attack"] == attack) & (part["delta"] == delta)]
+                vals = sel.sort_values("series")[metric].to_numpy(float)
+            if vals.size == 0:
+                continue
+            pos = i + (k - (len(attacks) - 1) / 2) * width
+            data.append(vals)
+            positions.append(pos)
+            face.append(colors[k % len(colors)])
+            p = pvals.get((attack, float(delta)))
+            if p is not None and np.isfinite(p):
+                labels.append((f"p={p:.2g}", pos))
+    bp = ax.boxplot(
+        data,
+        positions=positions,
+        widths=width * 0.85,
+        patch_artist=True,
+        manage_ticks=False,
+        medianprops={"color": "k", "linewidth": 1.2},
+    )
+    for patch, color in zip(bp["boxes"], face, strict=True):
+        patch.set_facecolor(color)
+        patch.set_alpha(0.6)
+    values = np.concatenate(data)
+    for vals, pos, color in zip(data, positions, face, strict=True):
+        if is_flat(vals, values, log):
+            ax.plot(
+                [pos],
+                [np.median(vals)],
+                marker="D",
+                markersize=7,
+                color=color,
+                markeredgecolor="k",
+                linestyle="none",
+                zorder=3,
+                gid="zero_spread",
+            )
+    transform = ax.get_xaxis_transform()  # x in data, y in axes coordinates
+    for text, pos in labels:
+        ax.text(
+            pos,
+            1.01,
+            text,
+            transform=transform,
+            ha="center",
+            va="bottom",
+            fontsize=7,
+            gid="p_value",
+        )
+    ax.set_xticks(range(len(deltas)))
+    ax.set_xticklabels([f"δ={d:g}" for d in deltas])
+    ax.set_xlim(-0.5, len(deltas) - 0.5)
+    if log:
+        ax.set_yscale("log")
+    ax.grid(True, axis="y", alpha=0.3)
+
+
+def time_axis(times: Mapping[str, Any] | None, dataset: str, T: int) -> tuple[Any, str]:
+    """Return the x values of the example series and their axis label (with the unit)."""
+    if times is not None and dataset in times:
+        x = times[dataset]
+        if isinstance(x, pd.DatetimeIndex) or np.issubdtype(np.asarray(x).dtype, np.datetime64):
+            return x, "date (hourly steps)"
+        return x, "time (hours)"
+    return np.arange(T), "time step t (hours)"
+
+
+def style_time_axis(ax: Any, xlabel: str, ylabel: str) -> None:
+    """Label a time axis (concise date ticks when ``xlabel`` starts with "date")."""
+    ax.set_xlabel(xlabel, fontsize=8)
+    ax.set_ylabel(ylabel, fontsize=8)
+    ax.tick_params(labelsize=7)
+    if xlabel.startswith("date"):
+        from matplotlib.dates import AutoDateLocator, ConciseDateFormatter
+
+        locator = AutoDateLocator(maxticks=7)
+        ax.xaxis.set_major_locator(locator)
+        ax.xaxis.set_major_formatter(ConciseDateFormatter(locator))
+
+
+def figure_legend(fig: Any, attacks: list[str], colors: list, bounds: bool = False) -> None:
+    """One legend for the whole figure, above the panels (outside every axes)."""
+    from matplotlib.lines import Line2D
+
+    handles = [
+        Line2D(
+            [],
+            [],
+            color=colors[k],
+            linestyle=STYLES[k % len(STYLES)],
+            linewidth=2,
+            label=attack_label(a),
+        )
+        for k, a in enumerate(attacks)
+    ]
+    if bounds:
+        handles += [
+            Line2D([], [], color="k", linestyle=":", linewidth=1, label="$u_{max}$"),
+            Line2D([], [], color="gray", linestyle=":", linewidth=1, label="$u_{min}$"),
+        ]
+    handles.append(
+        Line2D(
+            [],
+            [],
+            marker="D",
+            color="gray",
+            markeredgecolor="k",
+            linestyle="none",
+            label="box of ~zero spread",
+        )
+    )
+    fig.legend(handles=handles, loc="outside upper center", ncol=len(handles), fontsize=8)
+
+
+def new_figure(size: tuple[float, float]) -> Any:
+    """Return a constrained-layout `Figure` of ``size`` inches on an Agg canvas."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=size, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def save_figure(fig: Any, path: str | os.PathLike[str]) -> Path:
+    """Write ``fig`` as a PNG to ``path`` (parents created); return the path."""
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=100)
+    return out
