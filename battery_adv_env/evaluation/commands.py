@@ -29,8 +29,7 @@ from battery_adv_env._validation import (
     flag_type,
 )
 from battery_adv_env.evaluation.engine import CONTROLLERS
-from battery_adv_env.evaluation.experiment import WINDOWS, build_series
-from battery_adv_env.evaluation.reproduce import reproduce
+from battery_adv_env.evaluation.experiment import WINDOWS, build_series, reproduce
 from battery_adv_env.evaluation.series import SeriesSet
 
 __all__ = ["add_experiment_commands", "key_value"]
