@@ -6,7 +6,8 @@ ratios, never single timings). Set ``OPENBLAS_NUM_THREADS=1`` (the Makefile
 does): multi-threaded BLAS on these small matrices is 10-100x slower here.
 
 The benchmarks live in one module per layer: `battery_adv_env.bench.mpc`,
-`battery_adv_env.bench.attacks`, `battery_adv_env.bench.evaluation` and
+`battery_adv_env.bench.attacks`, `battery_adv_env.bench.defenses`,
+`battery_adv_env.bench.vector`, `battery_adv_env.bench.evaluation` and
 `battery_adv_env.bench.agents`; `BENCHMARKS` lists them (imported lazily).
 """
 
@@ -33,6 +34,10 @@ BENCHMARKS: list[tuple[str, str]] = [
     ("battery_adv_env.bench.evaluation", "bench_reproduce"),
     ("battery_adv_env.bench.evaluation", "bench_sweep"),
     ("battery_adv_env.bench.agents", "bench_adversary_env"),
+    ("battery_adv_env.bench.vector", "bench_vector_env"),
+    ("battery_adv_env.bench.vector", "bench_vector_mpc"),
+    ("battery_adv_env.bench.defenses", "bench_robust_mpc"),
+    ("battery_adv_env.bench.defenses", "bench_certify"),
 ]
 
 
@@ -90,25 +95,37 @@ def run_benchmarks(only: str | None = None, repeats: int | None = None) -> list[
     return rows
 
 
+#: Extra row keys `format_rows` prints in the "notes" column, with their format.
+NOTES = {
+    "tightness": "tightness (best attack / certificate) {:.3f}",
+    "max_rel_diff": "max rel. diff in u {:.1e}",
+    "socp_ms": "SOCP path {:.2f} ms",
+}
+
+
 def format_rows(rows: list[dict[str, Any]]) -> str:
-    """Return the benchmark rows as a Markdown table.
+    """Return the benchmark rows as a Markdown table (extra keys of `NOTES` in "notes").
 
     Example:
         >>> row = {"name": "x", "ours_ms": 1.0, "reference": "y", "reference_ms": 3.0, "ratio": 3.0}
         >>> format_rows([row]).splitlines()[-1]
-        '| x | 1.0000 | y | 3.000 | 3.0x |'
+        '| x | 1.0000 | y | 3.000 | 3.0x |  |'
+        >>> format_rows([{**row, "tightness": 0.5}]).splitlines()[-1]
+        '| x | 1.0000 | y | 3.000 | 3.0x | tightness (best attack / certificate) 0.500 |'
     """
     threads = os.environ.get("OPENBLAS_NUM_THREADS", "unset")
     lines = [
         f"OPENBLAS_NUM_THREADS={threads}; medians over repeated calls in one process",
         "",
-        "| benchmark | ours (ms) | reference | reference (ms) | ratio |",
-        "|---|---:|---|---:|---:|",
+        "| benchmark | ours (ms) | reference | reference (ms) | ratio | notes |",
+        "|---|---:|---|---:|---:|---|",
     ]
     for r in rows:
         ratio = f"{r['ratio']:.1f}x" if r.get("ratio") else "-"
         ref_ms = f"{r['reference_ms']:.3f}" if r.get("reference_ms") is not None else "-"
+        notes = "; ".join(fmt.format(r[k]) for k, fmt in NOTES.items() if r.get(k) is not None)
         lines.append(
-            f"| {r['name']} | {r['ours_ms']:.4f} | {r.get('reference', '-')} | {ref_ms} | {ratio} |"
+            f"| {r['name']} | {r['ours_ms']:.4f} | {r.get('reference', '-')} | {ref_ms} | {ratio} "
+            f"| {notes} |"
         )
     return "\n".join(lines)

@@ -129,8 +129,15 @@ def test_median_ms_bad_arguments(kwargs, error, pattern):
 def test_format_rows_without_reference():
     rows = [{"name": "only ours", "ours_ms": 2.5, "reference": "-", "reference_ms": None}]
     lines = format_rows(rows).splitlines()
-    assert lines[2] == "| benchmark | ours (ms) | reference | reference (ms) | ratio |"
-    assert lines[-1] == "| only ours | 2.5000 | - | - | - |"
+    assert lines[2] == "| benchmark | ours (ms) | reference | reference (ms) | ratio | notes |"
+    assert lines[-1] == "| only ours | 2.5000 | - | - | - |  |"
+
+
+def test_format_rows_prints_the_notes_it_knows():
+    row = {"name": "r", "ours_ms": 1.0, "reference": "-", "reference_ms": None}
+    row |= {"tightness": 0.25, "max_rel_diff": 3e-8, "unknown_key": 7}
+    notes = format_rows([row]).splitlines()[-1].split("|")[-2].strip()
+    assert notes == "tightness (best attack / certificate) 0.250; max rel. diff in u 3.0e-08"
 
 
 @pytest.mark.parametrize(("old", "new"), sorted(OLD_PATHS.items()))
