@@ -8,13 +8,24 @@ from battery_adv_env.control.base import Controller, Plan
 from battery_adv_env.control.cvxpy_controller import CvxpyController
 from battery_adv_env.control.lqr import LQRController
 
-__all__ = ["Controller", "CvxpyController", "LQRController", "MPCController", "Plan"]
+__all__ = [
+    "Controller",
+    "CvxpyController",
+    "LQRController",
+    "MPCController",
+    "Plan",
+    "PlanBatch",
+]
 
 
 def __getattr__(name: str):
-    """Import `MPCController` lazily (its numba kernels compile on first use)."""
+    """Import `MPCController` and `PlanBatch` lazily (their numba kernels compile on first use)."""
     if name == "MPCController":
         from battery_adv_env.control.mpc import MPCController
 
         return MPCController
+    if name == "PlanBatch":
+        from battery_adv_env.control.batch import PlanBatch
+
+        return PlanBatch
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

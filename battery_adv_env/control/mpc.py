@@ -29,6 +29,8 @@ from battery_adv_env.control._sensitivity import (
     identify_active_set,
 )
 from battery_adv_env.control.base import Controller, Plan
+from battery_adv_env.control.batch import PlanBatch, plan_batch
+from battery_adv_env.control.batch_act import act_batch
 from battery_adv_env.control.reference import ReferenceProblem
 from battery_adv_env.system import InputDrivenSystem
 
@@ -40,7 +42,9 @@ REFERENCE_KKT_TOL = 1e-6
 
 
 def warm_up() -> float:
-    """Compile (or load from numba's on-disk cache) every MPC kernel; return the seconds taken.
+    """Compile (or load from numba's on-disk cache) every MPC kernel, batch loops included.
+
+    Returns the seconds taken.
 
     The first call in a fresh environment compiles for about a minute (more on a
     loaded machine); later processes load the cache in well under a second. Call
@@ -65,6 +69,12 @@ def warm_up() -> float:
         kw = {"u_min": -1.0, "u_max": 1.0, "x_min": -5.0, "x_max": 5.0, "energy_budget": 3.0}
         MPCController(system, 4, **kw).jacobian_with_plan(x0, S)
         MPCController(system, 4).plan(x0, S)
+    # the batch loops (their signatures depend on array types only, so one system covers all)
+    ctrl = MPCController(InputDrivenSystem.paper(), 3, u_min=0.0, u_max=1.0)
+    obs = {"state": np.ones((2, 1)), "forecast": np.ones((2, 3, 1)), "time": np.zeros((2, 1))}
+    ctrl.plan_batch(obs["state"], obs["forecast"])
+    ctrl.act_batch(obs)
+    ctrl.act_batch(obs)  # the second call runs the warm start
     return time.perf_counter() - start
 
 
@@ -383,6 +393,42 @@ class MPCController(Controller):
         plan = self._finish_fallback(x0, S, u, "least-violation (clarabel)", note)
         plan.info["least_violation"] = msg
         return plan
+
+    # -- batches -------------------------------------------------------------------------
+    def plan_batch(self, x0s: Any, forecasts: Any) -> PlanBatch:
+        """Plan N problems in one call: ``x0s`` shape ``(N, n)``, ``forecasts`` ``(N, T, p)``.
+
+        The N problems run through the compiled kernel in one numba loop (split
+        over the CPUs' threads for ``N >= 8``); problems it does not solve to
+        "optimal" go through `plan`. ``(N,)`` and ``(N, T)`` are accepted when
+        ``n == 1`` and ``p == 1``.
+
+        Returns:
+            A `battery_adv_env.control.batch.PlanBatch`: arrays ``u`` ``(N, T, m)``,
+            ``x`` ``(N, T + 1, n)``, ``objective`` ``(N,)`` and ``status``, and
+            ``batch[i]``, the `Plan` of ``plan(x0s[i], forecasts[i])``.
+
+        Raises:
+            TypeError: if either argument is not an array of real numbers.
+            ValueError: if the shapes disagree (with the controller or in the
+                batch size), an entry is not finite or the data overflow float64.
+        """
+        return plan_batch(self, x0s, forecasts)
+
+    def act_batch(self, observation: dict[str, Any]) -> np.ndarray:
+        """Return the actions, shape ``(N, m)``, for a batched env observation.
+
+        ``observation`` is the batched Dict observation of the package's vector
+        env (or ``SyncVectorEnv``): "state" ``(N, n)``, "forecast" ``(N, H, p)``
+        with ``H >= horizon`` and "time" ``(N, 1)``. Row ``i`` equals `act` on env
+        ``i``'s observation within 1e-9 (``replan=False``: each env commits to
+        its own plan). Box-only controllers warm-start from the previous call's
+        active sets; see `battery_adv_env.control.batch_act`.
+
+        Raises:
+            ValueError: if the observation is not such a dict or its shapes disagree.
+        """
+        return act_batch(self, observation)
 
     # -- sensitivity -----------------------------------------------------------------------
     def jacobian(self, x0: Any, forecast: Any) -> np.ndarray:

@@ -10,6 +10,11 @@ Importing this module registers (idempotently) with Gymnasium:
 both with the paper's system (``A = C = Q = R = 1``, ``B = -1``), ``x_0 = 1``
 and a perfect forecast over ``H = T`` steps. Keyword arguments of
 `BatteryStorageEnv` given to ``gymnasium.make`` override these.
+
+Both ids register `BatteryStorageVectorEnv` as their ``vector_entry_point``:
+``gymnasium.make_vec(id, num_envs=N)`` steps the N batteries as arrays (pass
+``vectorization_mode="sync"`` for a ``SyncVectorEnv`` of N single envs, which
+gives the same numbers).
 """
 
 from __future__ import annotations
@@ -24,11 +29,13 @@ from battery_adv_env.envs.forecasters import (
     PerfectForecast,
     PersistenceForecast,
 )
+from battery_adv_env.envs.vector import BatteryStorageVectorEnv
 
 __all__ = [
     "ENV_IDS",
     "AdversaryEnv",
     "BatteryStorageEnv",
+    "BatteryStorageVectorEnv",
     "Forecaster",
     "NoisyForecast",
     "PerfectForecast",
@@ -37,6 +44,7 @@ __all__ = [
 ]
 
 _ENTRY_POINT = "battery_adv_env.envs.battery:BatteryStorageEnv"
+_VECTOR_ENTRY_POINT = "battery_adv_env.envs.vector:BatteryStorageVectorEnv"
 
 #: The registered ids and their default keyword arguments.
 _SPECS: dict[str, dict[str, Any]] = {
@@ -71,12 +79,20 @@ def register_envs() -> None:
         >>> register_envs()
         >>> gym.spec("BatteryAdv/BatteryStorageARIMA-v0").kwargs["episode_length"]
         50
+        >>> envs = gym.make_vec("BatteryAdv/BatteryStorageARIMA-v0", num_envs=4)
+        >>> type(envs).__name__, envs.observation_space["forecast"].shape
+        ('BatteryStorageVectorEnv', (4, 50, 1))
     """
     import gymnasium as gym
 
     for env_id, kwargs in _SPECS.items():
         if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point=_ENTRY_POINT, kwargs=dict(kwargs))
+            gym.register(
+                id=env_id,
+                entry_point=_ENTRY_POINT,
+                vector_entry_point=_VECTOR_ENTRY_POINT,
+                kwargs=dict(kwargs),
+            )
 
     from battery_adv_env.envs.adversary import register_adversary_envs
 
