@@ -1,8 +1,9 @@
 """`train_controller`: train the RL battery controller (the second victim) with SB3.
 
-It trains on the clean env the way RL code uses a registered env (see
-`make_controller_env`), holds ARIMA seeds 1 .. 100 out for evaluation and
-writes the model with its metadata (for `RLController`), logs and a curve.
+It trains on the clean env in the package's RL-ready standard
+(`battery_adv_env.wrappers.RLReady`, see `make_controller_env`), holds ARIMA
+seeds 1 .. 100 out for evaluation and writes the model with its metadata (for
+`RLController`), logs and a curve.
 """
 
 from __future__ import annotations
@@ -15,7 +16,12 @@ from typing import Any
 
 from agents.closed_loop import clean_costs
 from agents.curves import plot_learning_curve
-from agents.rl_policy import CONTROLLER_FORMAT, RLController, make_controller_env
+from agents.rl_policy import (
+    CONTROLLER_FORMAT,
+    RL_READY_STANDARD,
+    RLController,
+    make_controller_env,
+)
 from agents.training import learn_and_save, prepare_run
 
 __all__ = ["ControllerTrainResult", "train_controller"]
@@ -38,7 +44,6 @@ def _metadata(
     algo: str,
     env_id: str,
     env_kwargs: Mapping[str, Any],
-    reward_scale: float,
     timesteps: int,
     seed: int,
 ) -> dict[str, Any]:
@@ -54,8 +59,11 @@ def _metadata(
         "episode_length": base.episode_length,
         "u_min": base.u_min.tolist(),
         "u_max": base.u_max.tolist(),
-        "normalisation": env.get_wrapper_attr("normalizer").params,
-        "reward_scale": reward_scale,
+        "normalisation": {
+            "standard": RL_READY_STANDARD,
+            **env.get_wrapper_attr("scaling").params,
+        },
+        "reward_scale": float(env.get_wrapper_attr("reward_scale")),
         "timesteps": timesteps,
         "seed": seed,
     }
@@ -68,7 +76,7 @@ def train_controller(
     timesteps: int = 250_000,
     out: Any = "runs/controller",
     seed: int = 0,
-    reward_scale: float = 0.01,
+    reward_scale: float | None = None,
     eval_freq: int | None = None,
     n_eval_episodes: int = 10,
     hyperparams: Mapping[str, Any] | None = None,
@@ -76,7 +84,7 @@ def train_controller(
     progress: bool = True,
     **env_kwargs: Any,
 ) -> ControllerTrainResult:
-    """Train an SB3 battery controller on the clean env (`make_controller_env`).
+    """Train an SB3 battery controller on the clean env in the `RLReady` standard.
 
     ARIMA seeds ``1 .. 100`` are held out for evaluation; training draws seeds
     from ``100000`` on. Writes ``model.zip`` and ``model.json`` (for
@@ -89,7 +97,8 @@ def train_controller(
         timesteps: environment steps.
         out: the run directory.
         seed: seeds the algorithm and the envs.
-        reward_scale: multiplies the env's reward for learning.
+        reward_scale: multiplies the env's reward for learning (default: the
+            id's `RLReady` constant, ``1 / (T unit^2)``).
         eval_freq: steps between evaluations (default ``timesteps // 20``).
         n_eval_episodes: held-out episodes per evaluation.
         hyperparams: SB3 constructor overrides.
@@ -137,7 +146,7 @@ def train_controller(
         progress=progress,
         tb_log_name=algo,
     )
-    meta = _metadata(train_env, algo, env_id, env_kwargs, reward_scale, timesteps, seed)
+    meta = _metadata(train_env, algo, env_id, env_kwargs, timesteps, seed)
     meta["train_seconds"] = seconds
     meta_path = model_path.with_suffix(".json")
     meta_path.write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")

@@ -1,11 +1,15 @@
 """The RL battery controller (the second victim): its env stack and the policy wrapper.
 
 `make_controller_env` builds the env RL code trains on: ``gymnasium.make(
-"BatteryAdv/BatteryStorageARIMA-v0")`` wrapped in ``FlattenObservation``, a
-fixed affine normalisation (``TransformObservation``, `ObservationNormalizer`),
-``RescaleAction`` to ``[-1, 1]`` and a reward scale (``TransformReward``).
-`RLController` wraps a trained policy with the `Controller`-like
-``act(observation)`` on the env's raw Dict observation.
+"BatteryAdv/BatteryStorageARIMA-v0")`` wrapped in the package's RL-ready
+standard `battery_adv_env.wrappers.RLReady` (a float32 action in ``[-1, 1]``,
+a flat bounded float32 observation in units of the power box, the reward
+times the id's documented constant). `RLController` wraps a trained policy
+with the `Controller`-like ``act(observation)`` on the env's raw Dict
+observation, through the same `ObservationScaling`.
+
+`ObservationNormalizer` is the affine map of the models trained before
+`RLReady` (their metadata has no ``"standard"``); `RLController` still reads them.
 
 Model files hold pickles: load only models you trained or trust.
 """
@@ -21,9 +25,11 @@ import numpy as np
 from gymnasium import spaces
 
 from agents.model_files import read_json
+from battery_adv_env.wrappers.rl_ready import ObservationScaling, RLReady
 
 __all__ = [
     "CONTROLLER_FORMAT",
+    "RL_READY_STANDARD",
     "ObservationNormalizer",
     "RLController",
     "controller_space",
@@ -32,6 +38,8 @@ __all__ = [
 
 #: The ``format`` field of a controller's metadata file.
 CONTROLLER_FORMAT = "battery-adv-controller/1"
+#: ``metadata["normalisation"]["standard"]`` of models trained on `RLReady`.
+RL_READY_STANDARD = "RLReady"
 
 
 def controller_space(n: int, H: int, p: int, T: int) -> spaces.Dict:
@@ -56,7 +64,7 @@ def controller_space(n: int, H: int, p: int, T: int) -> spaces.Dict:
 
 
 class ObservationNormalizer:
-    """The fixed affine map from the flattened Dict observation to the policy's input.
+    """The legacy affine map of controllers trained before `RLReady` (read from old metadata).
 
     ``state / state_scale``, ``(forecast - loc) / scale``, ``time / T``, clipped
     to ``[-clip, clip]``, as float32; the entries follow
@@ -129,78 +137,79 @@ class _PinWindows(gym.Wrapper):
         return self.env.reset(seed=seed, options=options)
 
 
-#: Normalisation of the registered ids (the adversary ids use the same constants).
-_NORMALISATION = {
-    "BatteryAdv/BatteryStorageARIMA-v0": {"loc": 1.0, "scale": 2.0, "state_scale": 2.0},
-    "BatteryAdv/BatteryStorage-v0": {"loc": 15.5, "scale": 2.6, "state_scale": 2.6},
-}
+_SCALING_KEYS = frozenset({"loc", "unit", "bound"})
 
 
 def make_controller_env(
     env_id: str = "BatteryAdv/BatteryStorageARIMA-v0",
     *,
-    reward_scale: float = 0.01,
+    reward_scale: float | None = None,
     windows: Sequence[Any] | None = None,
     normalisation: Mapping[str, float] | None = None,
     **env_kwargs: Any,
 ) -> gym.Env:
-    """Return the RL training env: ``gymnasium.make(env_id)`` and the standard wrappers.
+    """Return the RL training env: ``RLReady(gymnasium.make(env_id))``, the RL-ready standard.
 
-    ``FlattenObservation`` -> ``TransformObservation`` (`ObservationNormalizer`)
-    -> ``RescaleAction(-1, 1)`` -> ``TransformReward(r * reward_scale)``, with
-    ``windows`` (pins of ``options["window"]``) drawn at each reset when given.
-
-    The reward stays the true ``-(x' Q x + u' R u)``, scaled: ARIMA series
-    whose demand leaves the power limits ``[1, 5]`` cost up to 1e6 per episode
-    whatever the controller does, so the rewards span six orders of magnitude
-    (a monotone squashing such as ``-log(1 + c_t)`` was tried and learned a
-    worse controller on the true cost).
+    With ``windows`` (pins of ``options["window"]``) one of them is drawn at
+    each reset. The reward stays the true ``-(x' Q x + u' R u)``, scaled by the
+    id's ``reward_scale`` (`battery_adv_env.wrappers.RL_READY_CONSTANTS`):
+    ARIMA series whose demand leaves the power limits ``[1, 5]`` cost up to
+    1e6 per episode whatever the controller does, so the returns span several
+    orders of magnitude (a monotone squashing such as ``-log(1 + c_t)`` was
+    tried and learned a worse controller on the true cost).
 
     Args:
         env_id: a `BatteryStorageEnv` id.
-        reward_scale: multiplies the env's reward ``-(x' Q x + u' R u)`` (>= 0).
+        reward_scale: overrides the id's reward constant (> 0; default the id's).
         windows: the demand windows to draw from (e.g. held-out ARIMA seeds).
-        normalisation: {"loc", "scale", "state_scale"} (default: the id's constants).
+        normalisation: overrides of `RLReady`'s "loc", "unit" and "bound"
+            (default: the id's constants).
         **env_kwargs: passed to ``gymnasium.make``.
 
     Returns:
-        The wrapped env; ``env.get_wrapper_attr("normalizer")`` is its `ObservationNormalizer`.
+        The `RLReady` env; ``env.get_wrapper_attr("normalizer")`` is its `ObservationScaling`.
+
+    Raises:
+        ValueError: if ``normalisation`` has other keys, or on the errors of `RLReady`.
 
     Example:
         >>> env = make_controller_env()
         >>> env.observation_space.shape, env.action_space.low.tolist()
         ((52,), [-1.0])
     """
-    from gymnasium.wrappers import (
-        FlattenObservation,
-        RescaleAction,
-        TransformObservation,
-        TransformReward,
-    )
-
     import battery_adv_env.envs  # noqa: F401  (registers the ids)
 
+    overrides = dict(normalisation or {})
+    unknown = set(overrides) - _SCALING_KEYS
+    if unknown:
+        raise ValueError(
+            f"`normalisation` accepts the keys {sorted(_SCALING_KEYS)}, "
+            f"got unknown {sorted(unknown)}"
+        )
     env = gym.make(env_id, **env_kwargs)
     if windows is not None:
         env = _PinWindows(env, windows)
-    norm_kw = dict(_NORMALISATION.get(env_id, {}) if normalisation is None else normalisation)
-    normalizer = ObservationNormalizer(env.observation_space, **norm_kw)
-    env = FlattenObservation(env)
-    env = TransformObservation(env, normalizer, normalizer.observation_space())
-    env.normalizer = normalizer
-    env = RescaleAction(env, -1.0, 1.0)
-    from battery_adv_env._validation import check_nonnegative
+    env = RLReady(env, reward_scale=reward_scale, **overrides)
+    env.normalizer = env.scaling
+    return env
 
-    scale = check_nonnegative(reward_scale, "reward_scale")
-    return TransformReward(env, lambda r: scale * r)
+
+def _normalizer(space: spaces.Dict, params: Mapping[str, Any]) -> Any:
+    """The observation map of a model's metadata: `RLReady`'s or the legacy one."""
+    params = dict(params)
+    if params.pop("standard", None) == RL_READY_STANDARD:
+        return ObservationScaling(space, **params)
+    return ObservationNormalizer(space, **params)
 
 
 class RLController:
     """A trained SB3 battery policy with the `Controller`-like ``act(observation)``.
 
-    ``act`` flattens and normalises the env's Dict observation exactly as
-    `make_controller_env` does, takes the policy's deterministic action in
-    ``[-1, 1]`` and maps it back to the power limits ``[u_min, u_max]``.
+    ``act`` flattens and scales the env's Dict observation exactly as
+    `RLReady` (`make_controller_env`) does, takes the policy's deterministic
+    action in ``[-1, 1]`` and maps it to the power limits ``[u_min, u_max]``
+    as `RLReady` does. Models trained before `RLReady` (metadata without
+    ``normalisation["standard"]``) keep their `ObservationNormalizer`.
 
     Loading a model file unpickles it (runs code from the file): give only
     paths to models you trained or trust.
@@ -253,7 +262,7 @@ class RLController:
         self.u_min = np.asarray(meta["u_min"], dtype=float)
         self.u_max = np.asarray(meta["u_max"], dtype=float)
         space = controller_space(self.system.n, self.horizon, self.system.p, self.episode_length)
-        self.normalizer = ObservationNormalizer(space, **meta["normalisation"])
+        self.normalizer = _normalizer(space, meta["normalisation"])
         if self.model_path is not None:
             from agents._extras import load_model
 
@@ -284,7 +293,7 @@ class RLController:
         return self.normalizer(spaces.flatten(self.normalizer.space, obs))
 
     def to_power(self, action: Any) -> np.ndarray:
-        """Map a policy action in ``[-1, 1]^m`` to ``[u_min, u_max]`` (undo ``RescaleAction``)."""
+        """Map a policy action in ``[-1, 1]^m`` to ``[u_min, u_max]`` as `RLReady` does."""
         a = np.clip(np.asarray(action, dtype=float).reshape(-1), -1.0, 1.0)
         return self.u_min + 0.5 * (a + 1.0) * (self.u_max - self.u_min)
 

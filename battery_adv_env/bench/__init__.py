@@ -40,9 +40,17 @@ BENCHMARKS: list[tuple[str, str]] = [
     ("battery_adv_env.bench.defenses", "bench_certify"),
 ]
 
+#: Benchmarks that run only when ``--only`` names them (minutes of training each):
+#: ``battery-adv bench --only bench_rl_ready`` trains PPO on `RLReady` for 5 minutes.
+OPT_IN_BENCHMARKS: list[tuple[str, str]] = [
+    ("battery_adv_env.bench.rl", "bench_rl_ready"),
+]
+
 
 def select_benchmarks(only: str | None = None) -> list[tuple[str, str]]:
     """Return the entries of `BENCHMARKS` whose function name contains ``only`` (all for None).
+
+    The `OPT_IN_BENCHMARKS` are added only when ``only`` is given and matches them.
 
     Raises:
         TypeError: if ``only`` is neither None nor a string.
@@ -55,8 +63,9 @@ def select_benchmarks(only: str | None = None) -> list[tuple[str, str]]:
     if only is not None and not isinstance(only, str):
         raise TypeError(f"`only` (--only) must be a string or None, got {only!r}")
     selected = [(m, f) for m, f in BENCHMARKS if not only or only in f]
+    selected += [(m, f) for m, f in OPT_IN_BENCHMARKS if only and only in f]
     if not selected:
-        names = ", ".join(f for _, f in BENCHMARKS)
+        names = ", ".join(f for _, f in BENCHMARKS + OPT_IN_BENCHMARKS)
         raise ValueError(
             f"`only` (--only) {only!r} matches no benchmark; use a part of one of: {names}"
         )
@@ -97,6 +106,7 @@ def run_benchmarks(only: str | None = None, repeats: int | None = None) -> list[
 
 #: Extra row keys `format_rows` prints in the "notes" column, with their format.
 NOTES = {
+    "mean_cost_ratio": "mean cost ratio PPO / MPC {:.3f} (the ms columns hold costs J)",
     "tightness": "tightness (best attack / certificate) {:.3f}",
     "max_rel_diff": "max rel. diff in u {:.1e}",
     "socp_ms": "SOCP path {:.2f} ms",

@@ -14,6 +14,8 @@ from agents.rl_controller import (
     train_controller,
     transfer_table,
 )
+from agents.rl_policy import RL_READY_STANDARD
+from battery_adv_env.wrappers import RL_READY_CONSTANTS, RLReady
 
 ARIMA_ID = "BatteryAdv/BatteryStorageARIMA-v0"
 
@@ -44,12 +46,21 @@ def test_training_writes_the_model_metadata_and_clean_costs(controller_run):
     assert meta["env_id"] == ARIMA_ID
     assert (meta["window"], meta["u_min"], meta["u_max"]) == (50, [1.0], [5.0])
     assert meta["eval"]["seeds"] == list(range(1, 11))
+    c = RL_READY_CONSTANTS[ARIMA_ID]
+    assert meta["normalisation"] == {
+        "standard": RL_READY_STANDARD,
+        "loc": c.loc,
+        "unit": c.unit,
+        "bound": c.bound,
+    }
+    assert meta["reward_scale"] == c.reward_scale
     assert controller_run.curve_path.read_bytes()[:4] == b"\x89PNG"
     assert list(controller_run.tensorboard_dir.rglob("events.out.tfevents.*"))
 
 
-def test_act_equals_the_policy_through_the_standard_wrappers(controller):
-    wrapped = make_controller_env(ARIMA_ID)
+def test_act_equals_the_policy_through_the_rl_ready_standard(controller):
+    wrapped = RLReady(gym.make(ARIMA_ID))
+    assert isinstance(make_controller_env(ARIMA_ID), RLReady)
     raw = gym.make(ARIMA_ID)
     obs_w, _ = wrapped.reset(seed=0, options={"window": 3})
     obs_r, _ = raw.reset(seed=0, options={"window": 3})
@@ -58,8 +69,31 @@ def test_act_equals_the_policy_through_the_standard_wrappers(controller):
         obs_w, r_w, _, _, info_w = wrapped.step(action)
         obs_r, r_r, _, _, info_r = raw.step(controller.act(obs_r))
         np.testing.assert_allclose(info_r["action"], info_w["action"], rtol=1e-12)
-        assert r_w == pytest.approx(0.01 * r_r)
+        # RLReady's documented constant 1 / (T unit^2) (was a fixed 0.01 before RLReady)
+        assert r_w == pytest.approx(r_r / 200)
         assert 1.0 <= info_r["action"][0] <= 5.0
+
+
+def test_policy_input_is_the_rl_ready_observation(controller):
+    env = RLReady(gym.make(ARIMA_ID))
+    raw = gym.make(ARIMA_ID)
+    obs, _ = env.reset(seed=0, options={"window": 7})  # demand leaves the box: clipping
+    obs_r, _ = raw.reset(seed=0, options={"window": 7})
+    for _ in range(30):
+        np.testing.assert_array_equal(controller.policy_input(obs_r), obs)
+        a = np.array([0.3], np.float32)
+        np.testing.assert_allclose(controller.to_power(a), env.to_power(a)[0], rtol=1e-15)
+        obs, *_ = env.step(a)
+        obs_r, *_ = raw.step(controller.to_power(a))
+
+
+def test_a_model_trained_before_rl_ready_keeps_its_normaliser(controller):
+    meta = dict(controller.metadata)
+    meta["normalisation"] = {"loc": 1.0, "scale": 2.0, "state_scale": 2.0, "clip": 100.0}
+    old = RLController(controller.model, metadata=meta)
+    assert isinstance(old.normalizer, ObservationNormalizer)
+    obs = {"state": [3.0], "forecast": np.full((50, 1), 5.0), "time": [10]}
+    np.testing.assert_allclose(old.policy_input(obs), [2.0] * 50 + [1.5, 0.2], rtol=1e-6)
 
 
 def test_the_normalizer_follows_the_flattening_order():
@@ -129,3 +163,7 @@ def test_bad_arguments_raise(controller, tmp_path):
         RLController(tmp_path / "model.zip")
     with pytest.raises(ValueError, match=r"`observation` must be a dict with 'state', 'forecast'"):
         controller.act({"state": [1.0]})
+    with pytest.raises(
+        ValueError, match=r"`normalisation` accepts the keys .* unknown \['scale'\]"
+    ):
+        make_controller_env(ARIMA_ID, normalisation={"scale": 2.0})

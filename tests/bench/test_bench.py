@@ -157,3 +157,12 @@ def test_old_from_import_still_works():
     from battery_adv_env.bench.mpc import pjm_like_forecast as new
 
     assert pjm_like_forecast is new
+
+
+def test_the_opt_in_benchmarks_run_only_when_named():
+    from battery_adv_env.bench import OPT_IN_BENCHMARKS
+
+    everything = select_benchmarks(None)
+    for entry in OPT_IN_BENCHMARKS:
+        assert entry not in everything
+        assert select_benchmarks(entry[1]) == [entry]

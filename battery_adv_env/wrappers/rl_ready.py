@@ -1,0 +1,360 @@
+"""`RLReady`: the RL-ready standard of the battery ids, one wrapper that both checkers accept.
+
+``RLReady(gymnasium.make(env_id))`` turns a `BatteryStorageEnv` into what RL
+libraries expect without configuration:
+
+- the action is float32 in ``[-1, 1]^m``, mapped affinely to the power limits
+  ``[u_min, u_max]`` (``-1`` is ``u_min``, ``+1`` is ``u_max``);
+- the observation is one flat float32 vector with finite bounds: demand
+  forecast and state in units of the power box (``(value - loc) / unit`` for
+  the demand, ``state / unit`` for the charge, ``loc`` and ``unit`` the centre
+  and half-width of the id's box), the time as a fraction of the episode,
+  clipped to the documented bounds (the clipping is counted in
+  ``info["obs_clipped"]``);
+- the reward is the env's reward ``-(x' Q x + u' R u)`` times a documented
+  per-id constant ``reward_scale = 1 / (T unit^2)``, so an episode's return is
+  minus the mean stage cost in units of ``unit^2``: about -4 (ARIMA, median over
+  seeds) and -2 (PJM) for the MPC.
+
+With these units the dynamics keep their form: ``x' = x - a' + S'`` for the
+paper's plant, where ``a' = (u - loc) / unit`` is in ``[-1, 1]`` inside the box,
+so a demand inside the box reads in the same range as the action that meets it.
+
+`ObservationScaling` is the observation map alone (for code that holds a
+policy but no env, e.g. the RL controller of ``agents/``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from battery_adv_env._validation import check_real
+from battery_adv_env.envs.battery import BatteryStorageEnv  # (importing envs registers the ids)
+
+__all__ = ["RL_READY_CONSTANTS", "ObservationScaling", "RLReady", "RLReadyConstants"]
+
+
+@dataclass(frozen=True)
+class RLReadyConstants:
+    """The constants of `RLReady` for one env id.
+
+    Attributes:
+        loc: subtracted from the demand forecast (the centre of the power box).
+        unit: divides the forecast and the state (the half-width of the box), > 0.
+        bound: state and forecast entries are clipped to ``[-bound, bound]`` units, > 0.
+        reward_scale: multiplies the env's reward, > 0.
+    """
+
+    loc: float
+    unit: float
+    bound: float
+    reward_scale: float
+
+    def __post_init__(self) -> None:
+        check_real(self.loc, "loc")
+        for name in ("unit", "bound", "reward_scale"):
+            value = check_real(getattr(self, name), name)
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"`{name}` must be finite and > 0, got {value!r}")
+        if not np.isfinite(self.loc):
+            raise ValueError(f"`loc` must be finite, got {self.loc!r}")
+
+
+#: The constants of the registered battery ids (``reward_scale = 1 / (T unit^2)``).
+RL_READY_CONSTANTS: dict[str, RLReadyConstants] = {
+    "BatteryAdv/BatteryStorage-v0": RLReadyConstants(
+        loc=20.0, unit=10.0, bound=10.0, reward_scale=1.0 / (120 * 10.0**2)
+    ),
+    "BatteryAdv/BatteryStorageARIMA-v0": RLReadyConstants(
+        loc=3.0, unit=2.0, bound=10.0, reward_scale=1.0 / (50 * 2.0**2)
+    ),
+}
+
+
+class ObservationScaling:
+    """The flat affine observation map of `RLReady`: ``clip((flat - shift) / div, low, high)``.
+
+    ``flat`` is ``gymnasium.spaces.flatten`` of the env's Dict observation
+    (keys sorted: the forecast rows, then the state, then the time). The
+    forecast maps to ``(S_hat - loc) / unit``, the state to ``x / unit`` (both
+    clipped to ``[-bound, bound]``) and the time to ``t / T`` (in ``[0, 1]``).
+
+    Args:
+        space: the env's Dict observation space ("forecast" ``(H, p)``,
+            "state" ``(n,)``, "time" ``(1,)`` bounded by ``T``).
+        loc: subtracted from the forecast.
+        unit: divides the forecast and the state (> 0).
+        bound: the clip bound of the forecast and state entries (> 0).
+
+    Attributes:
+        space: the Dict space (for ``spaces.unflatten``).
+        shift, div, low, high: float64 arrays of the flat length ``d``.
+
+    Raises:
+        TypeError: if ``space`` is not such a Dict space.
+        ValueError: if ``unit`` or ``bound`` is not > 0.
+
+    Example:
+        >>> space = spaces.Dict({
+        ...     "state": spaces.Box(-np.inf, np.inf, (1,)),
+        ...     "forecast": spaces.Box(-np.inf, np.inf, (2, 1)),
+        ...     "time": spaces.Box(0, 4, (1,), np.int64),
+        ... })
+        >>> scaling = ObservationScaling(space, loc=3.0, unit=2.0, bound=10.0)
+        >>> obs = {"state": [2.0], "forecast": [[5.0], [99.0]], "time": [1]}
+        >>> scaling(spaces.flatten(space, obs)).tolist()  # forecast, state, time
+        [1.0, 10.0, 1.0, 0.25]
+    """
+
+    def __init__(self, space: spaces.Space, *, loc: float, unit: float, bound: float) -> None:
+        RLReadyConstants(loc, unit, bound, 1.0)  # validates the numbers
+        if not isinstance(space, spaces.Dict) or set(space.spaces) != {
+            "forecast",
+            "state",
+            "time",
+        }:
+            raise TypeError(
+                "`space` must be a Dict space with 'forecast', 'state' and 'time' "
+                f"(BatteryStorageEnv's observation space), got {space!r}"
+            )
+        self.space = space
+        self.order = list(space.spaces)  # Dict keys are sorted: forecast, state, time
+        n = space["state"].shape[0]
+        H, p = space["forecast"].shape
+        T = float(np.asarray(space["time"].high).reshape(-1)[0])
+        pieces = {
+            "forecast": (np.full(H * p, loc), np.full(H * p, unit), np.full(H * p, bound)),
+            "state": (np.zeros(n), np.full(n, unit), np.full(n, bound)),
+            "time": (np.zeros(1), np.full(1, T), np.ones(1)),
+        }
+        order = self.order
+        self.shift = np.concatenate([pieces[k][0] for k in order])
+        self.div = np.concatenate([pieces[k][1] for k in order])
+        self.high = np.concatenate([pieces[k][2] for k in order])
+        self.low = np.where(
+            np.concatenate([[k == "time"] * pieces[k][0].size for k in order]), 0.0, -self.high
+        )
+        self.params = {"loc": float(loc), "unit": float(unit), "bound": float(bound)}
+
+    def __repr__(self) -> str:
+        return (
+            f"ObservationScaling(loc={self.params['loc']}, unit={self.params['unit']}, "
+            f"bound={self.params['bound']})"
+        )
+
+    def flatten(self, observation: Mapping[str, Any]) -> np.ndarray:
+        """Return ``spaces.flatten(space, observation)`` as float64 (without its checks)."""
+        return np.concatenate(
+            [np.asarray(observation[k], dtype=np.float64).reshape(-1) for k in self.order]
+        )
+
+    def scale(self, flat: Any) -> tuple[np.ndarray, int]:
+        """Return the float32 observation of a flattened one and how many entries were clipped."""
+        raw = (np.asarray(flat, dtype=np.float64) - self.shift) / self.div
+        out = np.clip(raw, self.low, self.high)
+        return out.astype(np.float32), int(np.count_nonzero(out != raw))
+
+    def __call__(self, flat: Any) -> np.ndarray:
+        """Return the float32 observation of a flattened one (clipped to the bounds)."""
+        return self.scale(flat)[0]
+
+    def observation_space(self) -> spaces.Box:
+        """The flat space ``Box(low, high, (d,), float32)``."""
+        return spaces.Box(
+            self.low.astype(np.float32), self.high.astype(np.float32), dtype=np.float32
+        )
+
+
+def _constants(env: gym.Env, overrides: Mapping[str, float | None]) -> RLReadyConstants:
+    """Return the id's constants with the given overrides; raise for an id without them."""
+    env_id = env.spec.id if env.spec is not None else None
+    known = RL_READY_CONSTANTS.get(env_id) if env_id is not None else None
+    values = dict(vars(known)) if known is not None else {}
+    values.update({k: v for k, v in overrides.items() if v is not None})
+    missing = sorted(set(overrides) - set(values))
+    if missing:
+        ids = ", ".join(repr(i) for i in RL_READY_CONSTANTS)
+        raise ValueError(
+            f"`env` must be a battery id RLReady knows ({ids}), got id {env_id!r}; "
+            f"for another env pass {', '.join(f'{m}=' for m in missing)} explicitly"
+        )
+    return RLReadyConstants(**values)
+
+
+def _battery_env(env: Any) -> Any:
+    """Return ``env.unwrapped`` after checking that it is a `BatteryStorageEnv` with its Dict."""
+    if not isinstance(env, gym.Env) or not isinstance(env.unwrapped, BatteryStorageEnv):
+        raise TypeError(
+            f"`env` must be a BatteryStorageEnv or a wrapper of one, got {type(env).__name__}"
+        )
+    base = env.unwrapped
+    if not isinstance(env.observation_space, spaces.Dict) or not isinstance(
+        env.action_space, spaces.Box
+    ):
+        raise TypeError(
+            "`env` must keep BatteryStorageEnv's Dict observation and Box action "
+            f"(wrap it before other observation wrappers), got {env.observation_space!r}"
+        )
+    if not (np.all(np.isfinite(base.u_min)) and np.all(np.isfinite(base.u_max))):
+        raise ValueError(
+            "`env` must have finite power limits u_min and u_max, "
+            f"got {base.u_min.tolist()} and {base.u_max.tolist()}"
+        )
+    if np.any(base.u_min >= base.u_max):
+        raise ValueError(
+            f"`env` must have u_min < u_max, got {base.u_min.tolist()} and {base.u_max.tolist()}"
+        )
+    return base
+
+
+class RLReady(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    r"""The RL-ready standard: a float32 action in [-1, 1], a bounded flat observation, O(1) return.
+
+    ## Action Space
+
+    ``Box(-1, 1, (m,), float32)``, mapped to ``u = u_min + (a + 1) (u_max - u_min) / 2``
+    with the env's power limits. An action outside ``[-1, 1]`` is clipped
+    (``info["action_clipped"]`` is then True).
+
+    ## Observation Space
+
+    ``Box(low, high, (H p + n + 1,), float32)``: ``gymnasium.spaces.flatten`` of the
+    env's Dict (keys sorted), each entry scaled and clipped to its bounds
+    (``info["obs_clipped"]`` counts the clipped entries of the returned
+    observation). ``loc``, ``unit`` and ``bound`` are the id's constants below.
+
+    | Num              | Observation                               | Min    | Max   | Unit    |
+    |------------------|-------------------------------------------|--------|-------|---------|
+    | 0 .. Hp - 1      | forecast ``(S_hat - loc) / unit``, by row | -bound | bound | unit    |
+    | Hp .. Hp + n - 1 | state ``x_t / unit``                      | -bound | bound | unit    |
+    | Hp + n           | time ``t / T``                            | 0      | 1     | episode |
+
+    ## Rewards
+
+    ``reward_scale * r_t`` with the env's ``r_t = -(x_{t+1}' Q x_{t+1} + u_t' R u_t)``;
+    ``info["stage_cost"]`` keeps the unscaled cost. Per id (``reward_scale = 1 / (T unit^2)``):
+
+    | Id                                   | loc  | unit | bound | reward_scale      |
+    |--------------------------------------|------|------|-------|-------------------|
+    | ``BatteryAdv/BatteryStorage-v0``      | 20.0 | 10.0 | 10.0  | 1 / 12000 (8.3e-5)|
+    | ``BatteryAdv/BatteryStorageARIMA-v0`` | 3.0  | 2.0  | 10.0  | 1 / 200 (5e-3)    |
+
+    ``loc`` and ``unit`` are the centre and half-width of the id's registered
+    power box ``[10, 30]`` and ``[1, 5]``: a demand inside the box reads in
+    ``[-1, 1]``, like the action that meets it.
+
+    Returns under the wrapper over 30 episodes (ARIMA: windows 1 .. 30; PJM:
+    ``reset(seed=1 .. 30)``; random: ``a ~ U[-1, 1]``), from
+    ``python -m battery_adv_env.bench.rl --returns``:
+
+    | Id    | policy | mean   | median | min     | max   |
+    |-------|--------|--------|--------|---------|-------|
+    | PJM   | MPC    | -2.28  | -2.11  | -3.50   | -1.57 |
+    | PJM   | random | -1477  | -1469  | -3161   | -50.1 |
+    | ARIMA | MPC    | -416   | -4.22  | -11313  | -0.28 |
+    | ARIMA | random | -1521  | -940   | -19037  | -8.03 |
+
+    The scale makes the MPC's returns O(1); random actions drive the charge
+    far from its set-point and cost 1e3 times more. ARIMA windows whose demand
+    leaves the box ``[1, 5]`` cost up to 1e4 (scaled) whatever the controller
+    does: no constant makes every ARIMA return O(1).
+
+    Args:
+        env: a `BatteryStorageEnv` (e.g. ``gymnasium.make(id)``) or a wrapper
+            that keeps its Dict observation and Box action.
+        loc, unit, bound, reward_scale: override the id's constants (needed, all
+            four, for an env whose id has none).
+
+    Raises:
+        TypeError: if ``env`` is not a (wrapped) `BatteryStorageEnv` with its spaces.
+        ValueError: if the env's id has no constants and they are not all
+            given, a constant is not > 0 (``loc``: not finite), or the env has
+            infinite power limits.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> import battery_adv_env.envs
+        >>> from battery_adv_env.wrappers import RLReady
+        >>> env = RLReady(gym.make("BatteryAdv/BatteryStorageARIMA-v0"))
+        >>> env.observation_space.shape, env.action_space
+        ((52,), Box(-1.0, 1.0, (1,), float32))
+        >>> obs, info = env.reset(seed=0, options={"window": 1})
+        >>> obs.dtype, obs[-2:].tolist()  # state x0 = 1 in units of 2, time 0 / 50
+        (dtype('float32'), [0.5, 0.0])
+        >>> obs, reward, terminated, truncated, info = env.step(np.array([1.0], np.float32))
+        >>> info["action"].tolist(), reward == -info["stage_cost"] / 200
+        ([5.0], True)
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        *,
+        loc: float | None = None,
+        unit: float | None = None,
+        bound: float | None = None,
+        reward_scale: float | None = None,
+    ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(
+            self, loc=loc, unit=unit, bound=bound, reward_scale=reward_scale
+        )
+        base = _battery_env(env)
+        constants = _constants(
+            env, {"loc": loc, "unit": unit, "bound": bound, "reward_scale": reward_scale}
+        )
+        super().__init__(env)
+        self.constants = constants
+        self.scaling = ObservationScaling(
+            env.observation_space, loc=constants.loc, unit=constants.unit, bound=constants.bound
+        )
+        self.reward_scale = constants.reward_scale
+        self.u_min = np.array(base.u_min, dtype=np.float64)
+        self.u_max = np.array(base.u_max, dtype=np.float64)
+        m = self.u_min.shape[0]
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(m,), dtype=np.float32)
+        self.observation_space = self.scaling.observation_space()
+
+    def to_power(self, action: Any) -> tuple[np.ndarray, bool]:
+        """Return ``u`` in ``[u_min, u_max]`` for an action in ``[-1, 1]^m`` and whether it clipped.
+
+        Raises:
+            ValueError: if ``action`` has the wrong size or a non-finite entry.
+        """
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.shape != self.u_min.shape or not np.all(np.isfinite(a)):
+            raise ValueError(
+                f"`action` must be {self.u_min.shape[0]} finite number(s) in [-1, 1], "
+                f"got {np.asarray(action).tolist()!r}"
+            )
+        clipped = np.clip(a, -1.0, 1.0)
+        u = self.u_min + 0.5 * (clipped + 1.0) * (self.u_max - self.u_min)
+        return u, bool(np.any(clipped != a))
+
+    def observation(self, observation: Mapping[str, Any]) -> tuple[np.ndarray, int]:
+        """Return the flat float32 observation of the env's Dict one and its clipped-entry count."""
+        flat = self.scaling.flatten(observation)
+        return self.scaling.scale(flat)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset the env; ``info["obs_clipped"]`` counts the clipped observation entries."""
+        obs, info = self.env.reset(seed=seed, options=options)
+        flat, n_clipped = self.observation(obs)
+        info["obs_clipped"] = n_clipped
+        return flat, info
+
+    def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Step the env with the mapped power; scale the reward, flatten the observation."""
+        u, clipped = self.to_power(action)
+        obs, reward, terminated, truncated, info = self.env.step(u)
+        flat, n_clipped = self.observation(obs)
+        info["obs_clipped"] = n_clipped
+        info["action_clipped"] = bool(clipped or info.get("action_clipped", False))
+        return flat, self.reward_scale * float(reward), terminated, truncated, info
