@@ -22,6 +22,7 @@ the QP at the new ``t``. Any trouble returns a status (the caller falls back to 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -82,12 +83,15 @@ class RobustFast:
         d, R = self.data, act.R
         prep = _Prep()
         prep.act, prep.R = act, R
-        prep.LVR = np.ascontiguousarray(d.LV[R])
-        prep.KRR = d.K[np.ix_(R, R)]
+        # Fortran order: what BLAS / LAPACK take without a copy; KRR transposed is
+        # F-contiguous and its lower triangle holds the upper one of K[R, R]
+        prep.LVR = np.asfortranarray(d.LV[R])
+        KR = d.K[R]
+        prep.KRR = KR[:, R].T
         u = np.array(act.value, dtype=float)
         prep.u0 = u
         prep.ghF = act.gh0 + d.LV.T @ u  # ghat with the free inputs at zero
-        prep.kR = act.k[R] + d.K[R] @ u
+        prep.kR = act.k[R] + KR @ u
         prep.AR = np.ascontiguousarray(act.A[:, R])
         prep.c = act.c - act.A @ u
         prep.n_top = int(self.top.sum()) if act.hard else 0
@@ -104,13 +108,14 @@ class RobustFast:
             out.du, out.dmu = np.zeros_like(prep.u0), np.zeros(0)
             out.dpsi = -2.0 * float(out.d @ (w * out.d))
             return out
-        HRR = _syrk(2.0, prep.LVR * np.sqrt(w), beta=2.0, c=prep.KRR, lower=0)
-        chol, info = _potrf(HRR, lower=0, clean=0, overwrite_a=1)
+        # the lower triangles (LAPACK's lower Cholesky is the faster one)
+        HRR = _syrk(2.0, prep.LVR * np.sqrt(w), beta=2.0, c=prep.KRR, lower=1)
+        chol, info = _potrf(HRR, lower=1, clean=0, overwrite_a=1)
         if info != 0:
             raise np.linalg.LinAlgError("the reduced Hessian is not positive definite")
         A = prep.AR
         rhs = -2.0 * (prep.kR + prep.LVR @ (w * prep.ghF))
-        X, info = _potrs(chol, np.column_stack([rhs, A.T]), lower=0)
+        X, info = _potrs(chol, np.column_stack([rhs, A.T]), lower=1)
         if info != 0:
             raise np.linalg.LinAlgError("potrs failed")
         XA = X[:, 1:]
@@ -123,7 +128,7 @@ class RobustFast:
         if t == 0.0:
             return out
         b = 2.0 * (prep.LVR @ (w * out.d))
-        Y, _ = _potrs(chol, b, lower=0)
+        Y, _ = _potrs(chol, b, lower=1)
         dmu = _small_solve(S, A @ Y)
         out.du = np.zeros_like(u)
         out.du[R] = Y - XA @ dmu
@@ -208,12 +213,12 @@ class RobustFast:
         if start is not None:  # the worst-case multiplier of the start plan: a near guess
             t = self._guess(gh0 + self.data.LV.T @ start[0], t)
         lo, hi, hard_ok = 0.0, np.inf, True
-        rounds = 0
+        rounds, warm = 0, None
         for rounds in range(1, _ROUNDS + 1):
             if start is not None:
                 (u, mult), start = start, None
             else:
-                qp = self.qp.solve(t, k, gh0, free_state)
+                qp = self.qp.solve(t, k, gh0, free_state, warm)
                 if qp is None and t == 0.0:  # ghat_top = 0 is out of reach: not the hard case
                     hard_ok, t = False, (hi if np.isfinite(hi) else (hmax if hmax > 0.0 else 1.0))
                     continue
@@ -227,6 +232,7 @@ class RobustFast:
                     lo = max(lo, t)
                 else:
                     hi = min(hi, t)
+            warm = mult  # the latest active set: DAQP's warm start for the next QP
             try:
                 found, t_new = self._round(u, mult, t, k, gh0, free_state, rounds == 1)
             except (np.linalg.LinAlgError, ValueError, FloatingPointError):
@@ -256,7 +262,7 @@ class RobustFast:
             if n2 <= 0.0:
                 break
             dn2 = -2.0 * float(g2 @ w**3)
-            new = t - (1.0 / np.sqrt(n2) - 1.0 / delta) / (-0.5 * dn2 / n2**1.5)
+            new = t - (1.0 / math.sqrt(n2) - 1.0 / delta) / (-0.5 * dn2 / n2**1.5)
             t = new if new > 0.0 else 0.1 * t
         return t
 
@@ -275,21 +281,21 @@ class RobustFast:
             return None, t_new
         act = hard() if t_new == 0.0 else soft
         g_full = self._gradient(act, ev) + act.A.T @ ev.mu
-        if np.all(np.isfinite(ev.u)) and _optimal(act, ev.u, g_full, ev.mu):
+        if np.isfinite(ev.u).all() and _optimal(act, ev.u, g_full, ev.mu):
             return (ev, act, g_full), t_new
         return None, t_new
 
     def _clearly_wrong(self, act: ActiveSet, ev: _Eval) -> bool:
         """Whether ``ev`` (near the root on ``act``) violates a bound or a sign by far."""
         d, u = self.data, ev.u
-        tol = 1e-6 * (1.0 + float(np.max(np.abs(u))))
+        tol = 1e-6 * (1.0 + float(np.abs(u).max()))
         free = ~act.fixed
         with np.errstate(invalid="ignore"):
-            if np.any(u[free] > d.hi[free] + tol) or np.any(u[free] < d.lo[free] - tol):
+            if (u[free] > d.hi[free] + tol).any() or (u[free] < d.lo[free] - tol).any():
                 return True
         g = self._gradient(act, ev) + act.A.T @ ev.mu
-        gtol = 1e-6 * (1.0 + float(np.max(np.abs(g))))
-        return bool(np.any(g[act.at_hi] > gtol) or np.any(g[act.at_lo] < -gtol))
+        gtol = 1e-6 * (1.0 + float(np.abs(g).max()))
+        return bool((g[act.at_hi] > gtol).any() or (g[act.at_lo] < -gtol).any())
 
     def _gradient(self, act: ActiveSet, ev: _Eval) -> np.ndarray:
         """``grad_u F`` at ``ev`` (with ``d = W ghat``)."""

@@ -72,12 +72,39 @@ def f_derivatives(data: RobustData, k: np.ndarray, gh0: np.ndarray, u: np.ndarra
     return val, grad, dlam, huu, hul, hll, w, gh
 
 
+class _Consts:
+    """Arrays derived once from a `RobustData` (masks, full-length state bounds)."""
+
+    __slots__ = ("hi_fin", "hmax", "lo_fin", "n_states", "top", "xh", "xh_fin", "xl", "xl_fin")
+
+    def __init__(self, data: RobustData, n_states: int) -> None:
+        self.n_states = n_states
+        self.hi_fin, self.lo_fin = np.isfinite(data.hi), np.isfinite(data.lo)
+        self.xh = np.full(n_states, np.inf)
+        self.xh[data.rh] = data.bh
+        self.xl = np.full(n_states, -np.inf)
+        self.xl[data.rl] = data.bl
+        self.xh_fin, self.xl_fin = np.isfinite(self.xh), np.isfinite(self.xl)
+        self.hmax = float(data.h[-1])
+        self.top = data.h >= self.hmax - 1e-9 * max(1.0, self.hmax)
+
+
+def _consts(data: RobustData, n_states: int) -> _Consts:
+    """Return ``data``'s `_Consts` (computed on first use and kept on ``data``)."""
+    cst = data.__dict__.get("_consts")
+    if cst is None or cst.n_states != n_states:
+        cst = _Consts(data, n_states)
+        object.__setattr__(data, "_consts", cst)  # a cache: not a field of the frozen data
+    return cst
+
+
 def _active(data: RobustData, u, mult, free_state: np.ndarray, M: np.ndarray):
     """Return ``(box-fixed mask, zeros mask, energy sign row or None, upper rows, lower rows)``.
 
     The zeros are the free-sign inputs at 0 under an active energy budget (not at a bound).
     """
-    scale = 1.0 + float(np.max(np.abs(u)))
+    cst = _consts(data, free_state.size)
+    scale = 1.0 + float(np.abs(u).max())
     tol = 1e-9 * scale
 
     def on(mult_key: str, slack: np.ndarray, finite: np.ndarray) -> np.ndarray:
@@ -87,15 +114,14 @@ def _active(data: RobustData, u, mult, free_state: np.ndarray, M: np.ndarray):
         return finite & (z > 0.0) & (z > slack)
 
     with np.errstate(invalid="ignore"):
-        box = on("u_upper", data.hi - u, np.isfinite(data.hi))
-        box |= on("u_lower", u - data.lo, np.isfinite(data.lo))
-        xs = free_state + M @ u
-        xh = np.full(xs.size, np.inf)
-        xh[data.rh] = data.bh
-        xl = np.full(xs.size, -np.inf)
-        xl[data.rl] = data.bl
-        up = np.flatnonzero(on("x_upper", xh - xs, np.isfinite(xh)))
-        low = np.flatnonzero(on("x_lower", xs - xl, np.isfinite(xl)))
+        box = on("u_upper", data.hi - u, cst.hi_fin)
+        box |= on("u_lower", u - data.lo, cst.lo_fin)
+        if data.rh.size or data.rl.size:
+            xs = free_state + M @ u
+            up = np.flatnonzero(on("x_upper", cst.xh - xs, cst.xh_fin))
+            low = np.flatnonzero(on("x_lower", xs - cst.xl, cst.xl_fin))
+        else:  # no finite state bound: no state row can be active
+            up = low = np.zeros(0, dtype=np.intp)
     zero = np.zeros_like(box)
     energy_row = None
     if np.isfinite(data.E):
@@ -122,38 +148,47 @@ class ActiveSet:
         self.data, self.k, self.gh0, self.lifted = data, k, gh0, lifted
         self.free_state = free_state
         u = np.asarray(plan_u, dtype=float).reshape(-1)
+        cst = _consts(data, free_state.size)
         box, zero, energy_row, up, low = _active(data, u, mult, free_state, lifted.M)
         fixed = box | zero
         self.fixed = fixed
-        at_hi = box & np.isfinite(data.hi) & (np.abs(u - data.hi) <= np.abs(u - data.lo))
-        at_lo = box & ~at_hi & np.isfinite(data.lo)
+        at_hi = box & cst.hi_fin & (np.abs(u - data.hi) <= np.abs(u - data.lo))
+        at_lo = box & ~at_hi & cst.lo_fin
         self.value = np.where(at_hi, data.hi, np.where(at_lo, data.lo, 0.0))
         self.at_hi, self.at_lo = at_hi, at_lo
         self.R = np.flatnonzero(~fixed)
-        hmax = float(data.h[-1])
-        self.top = data.h >= hmax - 1e-9 * max(1.0, hmax)
+        hmax = cst.hmax
+        self.top = cst.top
         self.hard = bool(lam - hmax <= 1e-7 * max(1.0, hmax))
-        xh = np.full(free_state.size, np.inf)
-        xh[data.rh] = data.bh
-        xl = np.full(free_state.size, -np.inf)
-        xl[data.rl] = data.bl
         rows = np.concatenate([up, low])
+        self._rows = rows
         self.up, self.low = up, low
         self.n_up, self.n_low = up.size, low.size
         A = [lifted.M[rows]]
-        c = [np.concatenate([xh[up], xl[low]]) - free_state[rows]]
-        B = [lifted.N[rows]]
+        c = [np.concatenate([cst.xh[up], cst.xl[low]]) - free_state[rows]]
         self.energy = energy_row is not None
         self.energy_row = energy_row
         if self.energy:
             A.append(energy_row[None, :])
             c.append([data.E])
-            B.append(np.zeros((1, data.h.size)))
         if self.hard:
             A.append(data.LV[:, self.top].T)
             c.append(-gh0[self.top])
-            B.append(float(data.h[-1]) * data.V[:, self.top].T)
-        self.A, self.c, self.B = np.vstack(A), np.concatenate(c), np.vstack(B)
+        self.A, self.c = np.vstack(A), np.concatenate(c)
+        self._B: np.ndarray | None = None
+
+    @property
+    def B(self) -> np.ndarray:
+        """The rows' ``d (A u - c) / d S_hat`` (built on first use: only the Jacobian needs it)."""
+        if self._B is None:
+            data = self.data
+            B = [self.lifted.N[self._rows]]
+            if self.energy:
+                B.append(np.zeros((1, data.h.size)))
+            if self.hard:
+                B.append(float(data.h[-1]) * data.V[:, self.top].T)
+            self._B = np.vstack(B)
+        return self._B
 
     def terms(self, u: np.ndarray, lam: float):
         """Return ``(grad_u, dF/dlam, F_uu, F_ul, F_ll, F_uS, F_lS)`` (lam terms None if hard)."""
@@ -204,7 +239,7 @@ def polish(act: ActiveSet, u0: np.ndarray, lam0: float) -> tuple[np.ndarray, flo
     u = np.where(act.fixed, act.value, np.asarray(u0, dtype=float).reshape(-1))
     lam = float(data.h[-1]) if act.hard else float(lam0)
     R = act.R
-    scale = 1.0 + float(np.max(np.abs(u)))
+    scale = 1.0 + float(np.abs(u).max())
     mu = np.zeros(act.A.shape[0])
     converged = False
     for _ in range(30):
@@ -238,32 +273,32 @@ def polish(act: ActiveSet, u0: np.ndarray, lam0: float) -> tuple[np.ndarray, flo
 
 def _optimal(act: ActiveSet, u: np.ndarray, g_full: np.ndarray, mu: np.ndarray) -> bool:
     data = act.data
-    scale = 1.0 + float(np.max(np.abs(u)))
+    scale = 1.0 + float(np.abs(u).max())
     tol = 1e-9 * scale
-    gtol = 1e-7 * (1.0 + float(np.max(np.abs(g_full))))
+    gtol = 1e-7 * (1.0 + float(np.abs(g_full).max()))
     with np.errstate(invalid="ignore"):
-        if np.any(u > data.hi + tol) or np.any(u < data.lo - tol):
+        if (u > data.hi + tol).any() or (u < data.lo - tol).any():
             return False
-        if np.any(g_full[act.at_hi] > gtol) or np.any(g_full[act.at_lo] < -gtol):
+        if (g_full[act.at_hi] > gtol).any() or (g_full[act.at_lo] < -gtol).any():
             return False
         xh, xl = data.Mh @ u - data.bh, data.bl - data.Ml @ u
-        x_tol = 1e-9 * (1.0 + float(np.max(np.abs(act.free_state))))
-        if np.any(xh + act.free_state[data.rh] > x_tol + tol):
+        x_tol = 1e-9 * (1.0 + float(np.abs(act.free_state).max()))
+        if (xh + act.free_state[data.rh] > x_tol + tol).any():
             return False
-        if np.any(xl - act.free_state[data.rl] > x_tol + tol):
+        if (xl - act.free_state[data.rl] > x_tol + tol).any():
             return False
     n_up, n_low = act.n_up, act.n_low
-    if np.any(mu[:n_up] < -gtol) or np.any(mu[n_up : n_up + n_low] > gtol):
+    if (mu[:n_up] < -gtol).any() or (mu[n_up : n_up + n_low] > gtol).any():
         return False
     if act.energy:
         muE = float(mu[n_up + n_low])
         if muE < -gtol:
             return False
         moved = (np.sign(u) != act.energy_row) & (np.abs(u) > tol)
-        if np.any(moved):
+        if moved.any():
             return False
         zero = act.fixed & ~act.at_hi & ~act.at_lo
-        if np.any(np.abs(g_full[zero] - muE * 0.0) > muE + gtol):
+        if (np.abs(g_full[zero] - muE * 0.0) > muE + gtol).any():
             return False
     elif np.isfinite(data.E) and float(np.abs(u).sum()) > data.E + tol * u.size:
         return False

@@ -9,6 +9,8 @@ quadratic constraint. ``phi(lam)`` is an upper bound for EVERY ``lam > h_max``
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = ["trust_region"]
@@ -36,23 +38,23 @@ def trust_region(
         top[-1] = delta
         return hmax * delta**2, hmax * delta**2, V @ top, hmax
 
-    def norm2(t: float) -> float:
-        return float(g2 @ (1.0 / (t + gaps) ** 2))
-
     lo, hi = 0.0, gnorm / delta  # ||d(hi)|| <= delta; ||d|| decreases in t
     t = hi if lam0 is None or not lam0 > hmax else min(max(lam0 - hmax, 1e-300), hi)
+    delta2, inv_delta = delta**2, 1.0 / delta
     for _ in range(200):
-        n2 = norm2(t)
-        if n2 > delta**2:
+        s = t + gaps
+        n2 = float(g2 @ (1.0 / s**2))
+        if n2 > delta2:
             lo = t
         else:
             hi = t
-        w = 1.0 / (t + gaps)
+        w = 1.0 / s
         dn2 = -2.0 * float(g2 @ w**3)
-        step = -(1.0 / np.sqrt(n2) - 1.0 / delta) / (-0.5 * dn2 / n2**1.5)
+        # math.sqrt and ** on floats: the same IEEE results as numpy's, without its overhead
+        step = -(1.0 / math.sqrt(n2) - inv_delta) / (-0.5 * dn2 / n2**1.5)
         new = t + step
         if not lo < new < hi:
-            new = np.sqrt(lo * hi) if lo > 0.0 else 0.5 * hi
+            new = math.sqrt(lo * hi) if lo > 0.0 else 0.5 * hi
         if abs(new - t) <= 4e-16 * t or hi - lo <= 4e-16 * hi:
             t = new
             break

@@ -257,8 +257,9 @@ class RobustMPCController(Controller):
     def _lifted_terms(self, x0: np.ndarray, S: np.ndarray) -> tuple:
         lifted = self._lifted
         free = lifted.Phi @ x0 + lifted.N @ S.reshape(-1)
-        k = lifted.M.T @ (lifted.Qbar @ free)
-        gh0 = self._data.V.T @ (lifted.N.T @ (lifted.Qbar @ free))
+        qf = lifted.Qbar @ free
+        k = lifted.M.T @ qf
+        gh0 = self._data.V.T @ (lifted.N.T @ qf)
         return free, k, gh0
 
     def _solve_fast(self, x0: np.ndarray, S: np.ndarray) -> Plan | None:
