@@ -15,6 +15,7 @@ from collections.abc import Callable
 import numpy as np
 
 from battery_adv_env.attacks import CostAttack, GradientAttack
+from battery_adv_env.bench.mpc import pjm_like_forecast
 from battery_adv_env.control.lqr import LQRController
 from battery_adv_env.control.mpc import MPCController
 from battery_adv_env.defenses import RobustMPCController, certify
@@ -23,21 +24,6 @@ from battery_adv_env.system import InputDrivenSystem
 __all__ = ["bench_certify", "bench_robust_mpc", "pjm_like_forecast"]
 
 DELTA = 2.0
-
-
-def pjm_like_forecast(T: int, seed: int = 0) -> np.ndarray:
-    """Return a synthetic PJM-like hourly demand forecast, shape ``(T,)``, values ~10..25.
-
-    Example:
-        >>> S = pjm_like_forecast(48, seed=1)
-        >>> S.shape, bool(8.0 < S.min() and S.max() < 27.0)
-        ((48,), True)
-    """
-    rng = np.random.default_rng(seed)
-    t = np.arange(T)
-    daily = 5.0 * np.sin(2 * np.pi * t / 24 + rng.uniform(0, 2 * np.pi))
-    weekly = 2.0 * np.sin(2 * np.pi * t / 168)
-    return 17.0 + daily + weekly + rng.normal(scale=0.8, size=T)
 
 
 def _interleaved(

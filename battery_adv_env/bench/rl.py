@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -296,7 +297,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.returns:
         from battery_adv_env.envs import ENV_IDS
 
-        print(json.dumps({i: policy_returns(i) for i in ENV_IDS}, indent=2))
+        sys.stdout.write(json.dumps({i: policy_returns(i) for i in ENV_IDS}, indent=2) + "\n")
         return 0
     rows = bench_rl_ready(
         args.repeats,
@@ -304,7 +305,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         env_id=args.env_id,
         hyperparams="default" if args.defaults else "zoo",
     )
-    print(json.dumps(rows, indent=2))
+    sys.stdout.write(json.dumps(rows, indent=2) + "\n")
     return 0
 
 

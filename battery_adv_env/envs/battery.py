@@ -15,6 +15,7 @@ from battery_adv_env._validation import (
     check_seed,
 )
 from battery_adv_env.envs.demand import DemandSource, resolve_demand
+from battery_adv_env.envs.forecasters import checked_forecast
 from battery_adv_env.system import InputDrivenSystem
 
 __all__ = ["BatteryStorageEnv"]
@@ -300,31 +301,12 @@ class BatteryStorageEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         return np.array(window, copy=True)
 
     def _make_forecast(self, t: int) -> np.ndarray:
-        H, p = self.forecast_horizon, self.system.p
         window = self._true_window(t)
         if self.forecaster is None:
             return window
-        if getattr(self.forecaster, "needs_history", False):
-            out = self.forecaster(window, t, self.np_random, history=self._real[:t].copy())
-        else:
-            out = self.forecaster(window, t, self.np_random)
-        try:
-            arr = as_real_array(out, "forecaster output")
-        except TypeError as exc:
-            raise TypeError(
-                f"`forecaster` must return a numeric array of shape ({H}, {p}), "
-                f"got {type(out).__name__} at t={t} (real numbers: not bool, complex or str)"
-            ) from exc
-        if arr.ndim == 1 and p == 1:
-            arr = arr.reshape(-1, 1)
-        if arr.shape != (H, p):
-            raise ValueError(
-                f"`forecaster` must return an array of shape ({H}, {p}), "
-                f"got shape {arr.shape} at t={t}"
-            )
-        if not np.all(np.isfinite(arr)):
-            raise ValueError(f"`forecaster` returned a non-finite forecast (NaN or inf) at t={t}")
-        return arr
+        return checked_forecast(
+            self.forecaster, window, t, self.np_random, self._real[:t], self.system.p
+        )
 
     def _get_obs(self) -> dict[str, np.ndarray]:
         return {

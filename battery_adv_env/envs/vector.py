@@ -20,8 +20,8 @@ from gymnasium.vector.utils import batch_space
 
 from battery_adv_env._validation import as_real_array, check_positive_int, check_seed
 from battery_adv_env.envs.battery import BatteryStorageEnv
-from battery_adv_env.envs.forecasters import PerfectForecast
-from battery_adv_env.envs.vector_info import StepInfo, checked_forecast, info_dict
+from battery_adv_env.envs.forecasters import PerfectForecast, checked_forecast
+from battery_adv_env.envs.vector_info import StepInfo, info_dict
 
 __all__ = ["BatteryStorageVectorEnv"]
 

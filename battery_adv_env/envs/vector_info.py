@@ -14,9 +14,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from battery_adv_env._validation import as_real_array
-
-__all__ = ["StepInfo", "checked_forecast", "info_dict"]
+__all__ = ["StepInfo", "info_dict"]
 
 
 class StepInfo(NamedTuple):
@@ -103,46 +101,3 @@ def info_dict(
     mask[rows] = True
     infos["_violation"] = mask
     return infos
-
-
-def checked_forecast(
-    forecaster: Any, window: np.ndarray, t: int, rng: Any, history: np.ndarray, p: int
-) -> np.ndarray:
-    """Call a forecaster as `BatteryStorageEnv` does and check its output.
-
-    Args:
-        forecaster: the callable (``needs_history`` forecasters get ``history=``).
-        window: the true window ``S_t .. S_{t+H-1}``, shape ``(H, p)`` (passed on).
-        t: the step.
-        rng: the env's generator.
-        history: the real demand ``S_0 .. S_{t-1}`` (a copy is passed on).
-        p: the demand dimension.
-
-    Returns:
-        The forecast, shape ``(H, p)``.
-
-    Raises:
-        TypeError: if the output is not numeric.
-        ValueError: if it has a wrong shape or a non-finite entry.
-    """
-    H = window.shape[0]
-    if getattr(forecaster, "needs_history", False):
-        out = forecaster(window, t, rng, history=history.copy())
-    else:
-        out = forecaster(window, t, rng)
-    try:
-        arr = as_real_array(out, "forecaster output")
-    except TypeError as exc:
-        raise TypeError(
-            f"`forecaster` must return a numeric array of shape ({H}, {p}), "
-            f"got {type(out).__name__} at t={t} (real numbers: not bool, complex or str)"
-        ) from exc
-    if arr.ndim == 1 and p == 1:
-        arr = arr.reshape(-1, 1)
-    if arr.shape != (H, p):
-        raise ValueError(
-            f"`forecaster` must return an array of shape ({H}, {p}), got shape {arr.shape} at t={t}"
-        )
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"`forecaster` returned a non-finite forecast (NaN or inf) at t={t}")
-    return arr

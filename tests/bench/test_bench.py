@@ -9,13 +9,6 @@ from battery_adv_env.bench import BENCHMARKS, format_rows, run_benchmarks, selec
 from battery_adv_env.bench.timing import median_ms
 from battery_adv_env.cli import main
 
-OLD_PATHS = {
-    "battery_adv_env.bench_mpc": "battery_adv_env.bench.mpc",
-    "battery_adv_env.bench_attacks": "battery_adv_env.bench.attacks",
-    "battery_adv_env.bench_eval": "battery_adv_env.bench.evaluation",
-    "battery_adv_env.bench_agents": "battery_adv_env.bench.agents",
-}
-
 
 def status_and_error(argv, capsys):
     """Run ``battery-adv ARGV``; return the exit status and the one stderr line."""
@@ -138,25 +131,6 @@ def test_format_rows_prints_the_notes_it_knows():
     row |= {"tightness": 0.25, "max_rel_diff": 3e-8, "unknown_key": 7}
     notes = format_rows([row]).splitlines()[-1].split("|")[-2].strip()
     assert notes == "tightness (best attack / certificate) 0.250; max rel. diff in u 3.0e-08"
-
-
-@pytest.mark.parametrize(("old", "new"), sorted(OLD_PATHS.items()))
-def test_old_module_paths_still_work_with_a_deprecation_warning(old, new):
-    old_module, new_module = importlib.import_module(old), importlib.import_module(new)
-    assert old_module.__all__ == new_module.__all__
-    for name in new_module.__all__:
-        with pytest.warns(DeprecationWarning, match=rf"{old} is deprecated; import {name} from"):
-            assert getattr(old_module, name) is getattr(new_module, name)
-    with pytest.raises(AttributeError, match="has no attribute 'nope'"):
-        old_module.nope  # noqa: B018
-
-
-def test_old_from_import_still_works():
-    with pytest.warns(DeprecationWarning, match="bench_mpc is deprecated"):
-        from battery_adv_env.bench_mpc import pjm_like_forecast
-    from battery_adv_env.bench.mpc import pjm_like_forecast as new
-
-    assert pjm_like_forecast is new
 
 
 def test_the_opt_in_benchmarks_run_only_when_named():
