@@ -1,7 +1,7 @@
 """`PolicyGradientAttack`: the white-box forecast attack on an `RLController`.
 
 The policy has no KKT jacobian, but it is a torch network: ``d u_t / d S_hat``
-comes from autograd through the normaliser and the policy.
+comes from the policy's closed form (its numpy copy) or torch autograd, through the normaliser.
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from agents.policy_network import torch_action_jacobian
 from agents.rl_policy import RLController
 from battery_adv_env.attacks.base import Attack, AttackResult, steepest_unit
 
@@ -56,7 +57,7 @@ class PolicyGradientAttack(Attack):
         """Return ``d sum(u_t) / d S_hat`` at ``forecast`` (shape ``(H, p)``)."""
         ctrl = self.controller
         flat = ctrl.policy_input({"state": x0, "forecast": forecast, "time": [t]})
-        grad_in = _policy_input_gradient(ctrl.model, flat)
+        grad_in = _policy_input_gradient(ctrl, flat)
         # chain rule through the normaliser (each input is (raw - shift) / div) and
         # RescaleAction (u = u_min + (a + 1) (u_max - u_min) / 2)
         probe = spaces.unflatten(ctrl.normalizer.space, grad_in / ctrl.normalizer.div)
@@ -92,17 +93,13 @@ class PolicyGradientAttack(Attack):
         return self._finish(S, d, np.shape(forecast), moved, 0.0, "heuristic", info)
 
 
-def _policy_input_gradient(model: Any, flat: np.ndarray) -> np.ndarray:
-    """Return ``d sum(action) / d input`` of the deterministic policy at ``flat``."""
-    import torch
+def _policy_input_gradient(ctrl: Any, flat: np.ndarray) -> np.ndarray:
+    """Return ``d sum(action) / d input`` of the deterministic policy at ``flat``.
 
-    policy = model.policy
-    obs = torch.as_tensor(flat, dtype=torch.float32).reshape(1, -1).requires_grad_(True)
-    was_training = policy.training
-    policy.set_training_mode(False)
-    try:
-        action = policy._predict(obs, deterministic=True)
-        action.sum().backward()
-    finally:
-        policy.set_training_mode(was_training)
-    return obs.grad.detach().numpy().reshape(-1).astype(np.float64)
+    The closed form of the policy's numpy copy (`RLController.network`) where
+    there is one, else torch autograd (`torch_action_jacobian`); both before
+    the policy's clip to its action space.
+    """
+    net = ctrl.network()
+    _, jac = net.jacobian(flat) if net is not None else torch_action_jacobian(ctrl.model, flat)
+    return jac.sum(axis=0)

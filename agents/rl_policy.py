@@ -9,9 +9,8 @@ with the `Controller`-like ``act(observation)`` on the env's raw Dict
 observation, through the same `ObservationScaling`.
 
 `ObservationNormalizer` is the affine map of the models trained before
-`RLReady` (their metadata has no ``"standard"``); `RLController` still reads them.
-
-Model files hold pickles: load only models you trained or trust.
+`RLReady` (their metadata has no ``"standard"``); `RLController` still reads
+them. Model files hold pickles: load only models you trained or trust.
 """
 
 from __future__ import annotations
@@ -25,6 +24,7 @@ import numpy as np
 from gymnasium import spaces
 
 from agents.model_files import read_json
+from agents.policy_network import NetworkCache, PolicyNetwork, torch_action_jacobian
 from battery_adv_env.wrappers.rl_ready import ObservationScaling, RLReady
 
 __all__ = [
@@ -277,11 +277,13 @@ class RLController:
         self.u_max = np.asarray(meta["u_max"], dtype=float)
         space = controller_space(self.system.n, self.horizon, self.system.p, self.episode_length)
         self.normalizer = _normalizer(space, meta["normalisation"])
+        self._keys = tuple(self.normalizer.space.spaces)
         if self.model_path is not None:
             from agents._extras import load_model
 
             model = load_model(self.model_path, meta["algo"])
         self.model = model
+        self._network = NetworkCache()
 
     def __repr__(self) -> str:
         return f"RLController(horizon={self.horizon}, algo={self.metadata.get('algo')!r})"
@@ -304,7 +306,8 @@ class RLController:
                 "`observation` must be a dict with 'state', 'forecast' (shape "
                 f"({self.horizon}, {self.system.p})) and 'time', got {observation!r}"
             ) from exc
-        return self.normalizer(spaces.flatten(self.normalizer.space, obs))
+        # spaces.flatten of the Dict without its dispatch (the keys in the space's order)
+        return self.normalizer(np.concatenate([obs[k].reshape(-1) for k in self._keys]))
 
     def to_power(self, action: Any) -> np.ndarray:
         """Map a policy action in ``[-1, 1]^m`` to ``[u_min, u_max]`` as `RLReady` does."""
@@ -312,15 +315,16 @@ class RLController:
         return self.u_min + 0.5 * (a + 1.0) * (self.u_max - self.u_min)
 
     def first_action_jacobians(self, x0: Any, forecast: Any, *, time: int = 0) -> Any:
-        """Return ``u_t`` and its jacobians in the state and the forecast (torch autograd).
+        """Return ``u_t`` and its jacobians in the state and the forecast.
 
         The closed-loop attacks' controller protocol (see
         `battery_adv_env.attacks.episode`): the exact derivative of `act` at the
         observation ``{"state": x0, "forecast": forecast, "time": [time]}``
         through the observation scaling (zero where it clips), the policy's
-        deterministic action (SB3's ``_predict``, then its clip to the action
-        space or its unscaling for a squashed policy) and the map of ``[-1, 1]``
-        to ``[u_min, u_max]`` (zero where it clips).
+        deterministic action (the closed form of its numpy copy `network`, or
+        torch autograd through SB3's ``_predict`` for other policies; then its
+        clip to the action space or its unscaling for a squashed policy) and
+        the map of ``[-1, 1]`` to ``[u_min, u_max]`` (zero where it clips).
 
         Args:
             x0: the state, shape ``(n,)``.
@@ -335,16 +339,8 @@ class RLController:
             TypeError: if the model has no torch policy (``model.policy._predict``).
             ValueError: if the observation has the wrong shapes.
         """
-        from agents._extras import require_torch
         from battery_adv_env.control.state_sensitivity import FirstActionJacobians
 
-        policy = getattr(self.model, "policy", None)
-        if not callable(getattr(policy, "_predict", None)):
-            raise TypeError(
-                "`controller` needs an SB3 model with a torch policy for its jacobian, "
-                f"got {type(self.model).__name__}"
-            )
-        torch = require_torch()
         obs = {"state": x0, "forecast": forecast, "time": [time]}
         z = self.policy_input(obs)
         norm, n, p, H = self.normalizer, self.system.n, self.system.p, self.horizon
@@ -352,24 +348,15 @@ class RLController:
         raw = (flat - norm.shift) / norm.div
         low, high = (norm.low, norm.high) if hasattr(norm, "low") else (-norm.clip, norm.clip)
         d_in = ((raw >= low) & (raw <= high)) / norm.div  # d z / d flat (diagonal)
-        was_training = policy.training
-        policy.set_training_mode(False)
-        try:
-            zt = torch.as_tensor(z.reshape(1, -1), device=policy.device).requires_grad_(True)
-            action = policy._predict(zt, deterministic=True).reshape(-1)
-            rows = [
-                torch.autograd.grad(action[i], zt, retain_graph=True)[0] for i in range(len(action))
-            ]
-            with torch.no_grad():  # leave no autograd graph in the policy (it must deepcopy)
-                policy._predict(zt.detach(), deterministic=True)
-        finally:
-            policy.set_training_mode(was_training)
-        da_dz = np.stack([r.detach().cpu().numpy().reshape(-1) for r in rows]).astype(float)
-        a = action.detach().cpu().numpy().astype(np.float32)
+        net = self.network()
+        if net is not None:
+            a, da_dz = net.jacobian(z)
+        else:
+            a, da_dz = torch_action_jacobian(self.model, z)
         space = self.model.action_space
-        if getattr(policy, "squash_output", False):
+        if getattr(self.model.policy, "squash_output", False):
             a_scale = 0.5 * (space.high - space.low)
-            a = policy.unscale_action(a.reshape(1, -1)).reshape(-1)
+            a = self.model.policy.unscale_action(a.reshape(1, -1)).reshape(-1)
         else:
             a_scale = ((a >= space.low) & (a <= space.high)).astype(float)
             a = np.clip(a, space.low, space.high)
@@ -389,8 +376,25 @@ class RLController:
     def act(self, observation: Mapping[str, Any]) -> np.ndarray:
         """Return ``u_t`` (shape ``(m,)``) for the env's Dict observation.
 
+        A PPO/A2C MLP policy runs as its float64 numpy copy (`network`; equal
+        to ``model.predict`` to float32 rounding, about 40x faster); any other
+        policy through ``model.predict``.
+
         Raises:
             ValueError: if the observation lacks a key or has the wrong shapes.
         """
-        action, _ = self.model.predict(self.policy_input(observation), deterministic=True)
+        z = self.policy_input(observation)
+        net = self.network()
+        if net is None:
+            action, _ = self.model.predict(z, deterministic=True)
+        else:
+            space = self.model.action_space
+            action = np.clip(net(z), space.low, space.high)
         return self.to_power(action)
+
+    def network(self) -> PolicyNetwork | None:
+        """Return the policy's numpy copy (`PolicyNetwork`; None where SB3's ``predict`` runs).
+
+        It is refreshed when the weights move (`NetworkCache`).
+        """
+        return self._network.get(getattr(self.model, "policy", None))

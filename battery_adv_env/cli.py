@@ -110,7 +110,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_data_commands(sub)
     add_experiment_commands(sub)
-    add_robustness_command(sub)
+    try:
+        from agents.policy_victims import policy_victims
+    except ImportError:  # the rl extra is missing: --rl-model says so when used
+        policy_victims = None
+    add_robustness_command(sub, load_policies=policy_victims)
     add_agent_commands(sub)
     return parser
 

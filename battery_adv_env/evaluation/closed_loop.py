@@ -68,7 +68,9 @@ def run_episode(
     Args:
         demand: the real demand, shape ``(L,)`` or ``(L, p)``, ``L >= episode_length``;
             windows reaching past its end repeat its last value.
-        controller: a `Controller`; its ``horizon`` is the forecast window ``H``.
+        controller: a `Controller` (it re-plans with ``plan(state, window)``)
+            or a policy with ``act(observation)``, ``horizon`` and ``system``
+            (the RL controller of ``agents``); ``horizon`` is the window ``H``.
         attack: an `Attack` run on every window, or None (perfect forecasts).
         episode_length: number of steps ``T`` (default ``L``).
         x0: the initial state, shape ``(n,)``.
@@ -82,7 +84,7 @@ def run_episode(
         "plan_statuses" (the plans' statuses).
 
     Raises:
-        TypeError: if ``controller`` has no ``plan``/``horizon``.
+        TypeError: if ``controller`` has neither ``plan`` nor ``act``, or no ``horizon``.
         ValueError: on a bad shape or ``episode_length > L``.
 
     Example:
@@ -98,8 +100,14 @@ def run_episode(
     """
     from battery_adv_env.envs import BatteryStorageEnv
 
-    if not (hasattr(controller, "plan") and hasattr(controller, "horizon")):
-        raise TypeError(f"`controller` must be a Controller, got {type(controller).__name__}")
+    planner = callable(getattr(controller, "plan", None))
+    if not (
+        (planner or callable(getattr(controller, "act", None))) and hasattr(controller, "horizon")
+    ):
+        raise TypeError(
+            "`controller` must be a Controller or have act() and horizon, "
+            f"got {type(controller).__name__}"
+        )
     system: InputDrivenSystem = controller.system
     demand = system.check_series(demand, "demand")
     T = (
@@ -126,14 +134,21 @@ def run_episode(
 
         env = ForecastAttack(env, attack)
     obs, info = env.reset(seed=0, options={"window": 0})
+    if not planner and callable(getattr(controller, "reset", None)):
+        controller.reset()
     sizes, statuses, plan_statuses = [], [], []
     for _ in range(T):
         if attack is not None:
             sizes.append(float(info["attack"].size))
             statuses.append(str(info["attack"].status))
-        plan = controller.plan(obs["state"], obs["forecast"][:H])
-        plan_statuses.append(plan.status)
-        obs, _, _, _, info = env.step(plan.u[0])
+        if planner:
+            plan = controller.plan(obs["state"], obs["forecast"][:H])
+            plan_statuses.append(plan.status)
+            action = plan.u[0]
+        else:
+            plan_statuses.append("ok")  # a policy has no solver status
+            action = controller.act(obs)
+        obs, _, _, _, info = env.step(action)
     base = env.unwrapped
     u, x = base.actions, base.states
     cost = float(np.einsum("ti,ij,tj->", x, system.Q, x) + np.einsum("ti,ij,tj->", u, system.R, u))
@@ -285,8 +300,10 @@ def closed_loop_evaluate(
             "closed_loop_method", "closed_loop_restarts", "budget") come from
             ``attack_options``, which also carry ``"setting": "closed_loop"``.
         deltas: the per-window budgets.
-        controller: "mpc" (default), "lqr", "robust_mpc" or a `Controller` (its
-            horizon is the window).
+        controller: "mpc" (default), "lqr", "robust_mpc", a `Controller` (its
+            horizon is the window) or a policy with ``act(observation)``,
+            ``horizon``, ``system`` and the env's power limits ``u_min`` /
+            ``u_max`` (the RL controller of ``agents``).
         controller_options: keyword arguments of the controller; for "mpc" its
             ``u_min`` / ``u_max`` are also the env's power limits.
         horizon: the planning horizon / forecast window ``H`` (default ``L``).
@@ -343,8 +360,15 @@ def closed_loop_evaluate(
     if isinstance(controller, str):
         ctrl_spec = controller_spec(controller, system, H, controller_options)
     else:
-        ctrl_spec = controller_spec(controller, system, controller.horizon, controller_options)
+        ctrl_spec = controller_spec(
+            controller, system, controller.horizon, controller_options, policy=True
+        )
     opts = dict(controller_options or {})
+    if not isinstance(controller, str) and not callable(getattr(controller, "plan", None)):
+        opts = {
+            "u_min": getattr(controller, "u_min", None),
+            "u_max": getattr(controller, "u_max", None),
+        }
     u_min = opts.get("u_min", -np.inf) if opts.get("u_min") is not None else -np.inf
     u_max = opts.get("u_max", np.inf) if opts.get("u_max") is not None else np.inf
     seed = check_seed(seed)

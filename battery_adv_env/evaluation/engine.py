@@ -138,7 +138,12 @@ def _instance_label(controller: Any) -> str:
 
 
 def controller_spec(
-    controller: Any, system: InputDrivenSystem, horizon: int, options: Mapping[str, Any] | None
+    controller: Any,
+    system: InputDrivenSystem,
+    horizon: int,
+    options: Mapping[str, Any] | None,
+    *,
+    policy: bool = False,
 ) -> ControllerSpec:
     """Return the `ControllerSpec` of a victim's name or a `Controller` instance.
 
@@ -149,6 +154,8 @@ def controller_spec(
         horizon: the planning horizon.
         options: keyword arguments of the named controller (must be empty for
             an instance; "robust_mpc" needs ``delta``, the radius it plans against).
+        policy: also accept an instance with ``act(observation)`` and no
+            ``plan`` (the closed loop runs policies; the open loop needs a plan).
 
     Returns:
         The spec.
@@ -169,7 +176,10 @@ def controller_spec(
                 f"against), got {options}"
             )
         return ControllerSpec(controller, system, horizon, options)
-    if not (hasattr(controller, "plan") and hasattr(controller, "horizon")):
+    acts = callable(getattr(controller, "plan", None)) or (
+        policy and callable(getattr(controller, "act", None))
+    )
+    if not (acts and hasattr(controller, "horizon")):
         raise TypeError(
             f"`controller` must be 'lqr', 'mpc' or a Controller, got {type(controller).__name__}"
         )

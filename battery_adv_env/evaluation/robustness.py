@@ -49,7 +49,7 @@ __all__ = [
     "open_loop_rows",
 ]
 
-#: The victims of the report (the RL ones need a model and run in the closed loop only).
+#: The victims of the report (the RL ones are handed in and run in the closed loop only).
 VICTIMS = ("lqr", "mpc", "robust_mpc_0.5x", "robust_mpc_1x", "robust_mpc_2x", "rl", "rl_adv")
 #: Radius of each robust MPC as a multiple of the attack's true budget.
 ROBUST_FACTORS = {"robust_mpc_0.5x": 0.5, "robust_mpc_1x": 1.0, "robust_mpc_2x": 2.0}
@@ -66,12 +66,14 @@ class RobustnessResult:
         rows: the per-window rows behind it (with ``clean_cost`` and ``certificate``).
         skipped: (what, why) of the parts left out (a missing model, ...).
         seconds: wall time of the run.
+        tradeoff: the cost-detection trade-off (`tradeoff_report`), or None.
     """
 
     table: pd.DataFrame
     rows: pd.DataFrame
     skipped: list[tuple[str, str]] = field(default_factory=list)
     seconds: float = 0.0
+    tradeoff: pd.DataFrame | None = None
 
 
 def held_out_series(dataset: str, count: int = 10, *, data_path: Any = None) -> SeriesSet:

@@ -14,8 +14,16 @@ __all__ = ["add_robustness_command"]
 def _cmd_robustness(args: argparse.Namespace) -> int:
     from battery_adv_env.evaluation.robustness_report import robustness_report, write_robustness
 
+    models = {"rl": args.rl_model, "rl_adv": args.rl_adv_model}
+    policies = None
+    if any(models.values()):
+        if args.load_policies is None:
+            raise ValueError("`--rl-model` needs the agents package (pip install -e '.[rl]')")
+        policies = args.load_policies(models)
+        policies = {k: v for k, v in policies.items() if k in args.datasets}
     result = robustness_report(
         args.datasets,
+        policies=policies,
         held_out=args.held_out,
         closed_loop=args.closed_loop,
         steps=args.steps,
@@ -24,6 +32,10 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
     )
     files = write_robustness(result, args.out, json_file=args.json)
+    if args.readme:
+        from battery_adv_env.evaluation.robustness_summary import write_summary
+
+        write_summary(result, args.readme)
     for what, why in result.skipped:
         sys.stderr.write(f"battery-adv robustness: skipped {what}: {why}\n")
     if args.json:
@@ -34,8 +46,12 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_robustness_command(subparsers: Any) -> None:
+def add_robustness_command(subparsers: Any, *, load_policies: Any = None) -> None:
     """Register ``robustness`` on the ``battery-adv`` subparsers.
+
+    ``load_policies`` loads ``--rl-model`` / ``--rl-adv-model`` (``{label:
+    path} -> {dataset: {label: policy}}``; ``battery-adv`` passes
+    `agents.policy_victims.policy_victims`).
 
     Example:
         >>> parser = argparse.ArgumentParser(prog="battery-adv")
@@ -70,6 +86,18 @@ def add_robustness_command(subparsers: Any) -> None:
         default=None,
         help="a learned attack's model file for the 'learned' rows (loading it runs its code)",
     )
+    for flag, what in (("--rl-model", "RL"), ("--rl-adv-model", "adversarially trained RL")):
+        rob.add_argument(
+            flag,
+            default=None,
+            help=f"the {what} controller's model.zip (train-controller) for its closed-loop "
+            "rows on the windows of the dataset it was trained on (loading it runs its code)",
+        )
     rob.add_argument("--json", action="store_true", help="also write and print robustness.json")
+    rob.add_argument(
+        "--readme",
+        default=None,
+        help="also write the summary between <!-- robustness:start/end --> of this README",
+    )
     rob.add_argument("--no-progress", action="store_true", help="no progress bar")
-    rob.set_defaults(func=_cmd_robustness)
+    rob.set_defaults(func=_cmd_robustness, load_policies=load_policies)

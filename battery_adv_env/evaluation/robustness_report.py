@@ -7,18 +7,23 @@ It runs, per dataset (PJM, ARIMA) and window set (the paper's, held-out):
    (a chi-square detector fitted on other windows' clean day-ahead forecasts);
 2. optionally (``closed_loop=True``) the closed-loop rows of the re-planning
    MPC (`battery_adv_env.evaluation.robustness_closed`);
+3. with ``policies`` (the RL controllers of ``agents``, handed in by the
+   caller), their closed-loop rows (`policy_rows`) on the paper's windows;
+4. the trade-off of cost increase against detection probability
+   (`battery_adv_env.evaluation.robustness_tradeoff`), unless ``tradeoff=False``;
 
 aggregates them (`battery_adv_env.evaluation.robustness_table.aggregate`) and
 writes ``robustness.csv`` (the table), ``robustness_rows.csv`` (per window),
-``robustness.md``, optionally ``robustness.json``, and the figures
-``robustness_cost_vs_delta.png`` and ``robustness_price.png``.
+``robustness.md``, optionally ``robustness.json``, the figures
+``robustness_cost_vs_delta.png`` and ``robustness_price.png``, and the
+trade-off's ``robustness_tradeoff.csv`` and ``robustness_tradeoff.png``.
 """
 
 from __future__ import annotations
 
 import json
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -69,13 +74,35 @@ def _dataset_rows(
     )
     rows["certificate"] = certified_costs(rows, series, proto)
     rows["auc"] = detection_aucs(rows, series, options["detector"], seed=options["seed"])
+    skipped = list(rows.attrs.get("skipped", []))
     if options.get("closed_loop"):
         from battery_adv_env.evaluation.robustness_closed import closed_loop_rows
 
-        closed = closed_loop_rows(series, proto, steps=options["steps"], seed=options["seed"])
+        closed = closed_loop_rows(
+            series,
+            proto,
+            steps=options["steps"],
+            seed=options["seed"],
+            progress="closed loop: mpc" if options.get("progress") else False,
+        )
+        skipped += closed.attrs.get("skipped", [])
         rows = pd.concat([rows, closed], ignore_index=True)
+    if options.get("policies"):
+        from battery_adv_env.evaluation.robustness_closed import policy_rows
+
+        learned = policy_rows(
+            series,
+            proto,
+            options["policies"],
+            steps=options["steps"],
+            seed=options["seed"],
+            progress=bool(options.get("progress")),
+        )
+        skipped += learned.attrs["skipped"]
+        rows = pd.concat([rows, learned], ignore_index=True)
     rows["windows"] = windows
     rows["dataset"] = name
+    rows.attrs["skipped"] = skipped
     return rows
 
 
@@ -88,6 +115,8 @@ def robustness_report(
     steps: int = 5,
     seed: int = 0,
     learned_model: Any = None,
+    policies: Mapping[str, Mapping[str, Any]] | None = None,
+    tradeoff: bool = True,
     data_path: Any = None,
     progress: bool = True,
 ) -> RobustnessResult:
@@ -101,6 +130,10 @@ def robustness_report(
         steps: PGD steps of the gradient attacks (and Adam steps in the closed loop).
         seed: the seed of every draw.
         learned_model: a learned attack's model file (trusted files only).
+        policies: by dataset, label -> a policy victim with ``act(observation)``
+            (e.g. ``{"arima": {"rl": RLController(...), "rl_adv": ...}}``; see
+            `policy_rows`), run in the closed loop on the paper's windows.
+        tradeoff: add the cost-detection trade-off (`tradeoff_report`, a few seconds).
         data_path: the PJM data.
         progress: a tqdm bar over the (dataset, window set) runs.
 
@@ -116,6 +149,12 @@ def robustness_report(
     bad = [d for d in datasets if d not in ("pjm", "arima")]
     if bad or not datasets:
         raise ValueError(f"`datasets` must be among ('pjm', 'arima'), got {list(datasets)!r}")
+    policies = dict(policies or {})
+    if set(policies) - set(datasets):
+        raise ValueError(
+            f"`policies` must be keyed by datasets of the report {list(datasets)!r}, "
+            f"got {sorted(policies)!r}"
+        )
     held_out = 0 if held_out == 0 else check_positive_int(held_out, "held_out")
     skipped: list[tuple[str, str]] = []
     attacks = list(attacks)
@@ -140,6 +179,8 @@ def robustness_report(
             "detector": detectors[name],
             "false_alarm_rate": FALSE_ALARM_RATE,
             "closed_loop": closed_loop and windows == "paper",
+            "policies": policies.get(name) if windows == "paper" else None,
+            "progress": progress,
         }
         if learned_model is not None:
             options["learned_model"] = str(learned_model)
@@ -147,7 +188,13 @@ def robustness_report(
         skipped += [(s["attack"], s["reason"]) for s in frames[-1].attrs.get("skipped", [])]
     rows = pd.concat(frames, ignore_index=True)
     table = aggregate(rows, seed=seed)
-    return RobustnessResult(table, rows, skipped, time.perf_counter() - start)
+    trade = None
+    if tradeoff:
+        from battery_adv_env.evaluation.robustness_tradeoff import tradeoff_report
+
+        trade = tradeoff_report(datasets, seed=seed, data_path=data_path)
+    seconds = time.perf_counter() - start
+    return RobustnessResult(table, rows, skipped, seconds, tradeoff=trade)
 
 
 def _markdown(result: RobustnessResult) -> str:
@@ -169,6 +216,15 @@ def _markdown(result: RobustnessResult) -> str:
             f"## {windows.replace('_', '-')} windows",
             "",
             markdown_table(result.table, windows=windows),
+        ]
+    if result.tradeoff is not None:
+        from battery_adv_env.evaluation.robustness_tradeoff import tradeoff_markdown
+
+        parts += [
+            "## Cost increase against detection (LQR victim, chi-square detector at 5 %)",
+            "",
+            tradeoff_markdown(result.tradeoff),
+            "",
         ]
     if result.skipped:
         parts += ["Skipped: " + "; ".join(f"{a} ({why})" for a, why in result.skipped), ""]
@@ -201,4 +257,10 @@ def write_robustness(
         files["json"].write_text(json.dumps(payload, indent=2) + "\n", encoding="utf-8")
     files["cost_vs_delta"] = cost_vs_delta(result.table, out / "robustness_cost_vs_delta.png")
     files["price"] = price_of_robustness(result.table, out / "robustness_price.png")
+    if result.tradeoff is not None:
+        from battery_adv_env.evaluation.robustness_tradeoff import tradeoff_plot
+
+        files["tradeoff"] = out / "robustness_tradeoff.csv"
+        result.tradeoff.to_csv(files["tradeoff"], index=False)
+        files["tradeoff_figure"] = tradeoff_plot(result.tradeoff, out / "robustness_tradeoff.png")
     return files

@@ -61,7 +61,8 @@ def test_act_equals_the_policy_through_the_rl_ready_standard(controller):
         action, _ = controller.model.predict(obs_w, deterministic=True)
         obs_w, r_w, _, _, info_w = wrapped.step(action)
         obs_r, r_r, _, _, info_r = raw.step(controller.act(obs_r))
-        np.testing.assert_allclose(info_r["action"], info_w["action"], rtol=1e-12)
+        # act runs the policy's float64 numpy copy, predict its float32 torch network
+        np.testing.assert_allclose(info_r["action"], info_w["action"], rtol=1e-6)
         # RLReady's documented constant 1 / (T unit^2) (was a fixed 0.01 before RLReady)
         assert r_w == pytest.approx(r_r / 200)
         assert 1.0 <= info_r["action"][0] <= 5.0

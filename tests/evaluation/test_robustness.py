@@ -10,10 +10,41 @@ from battery_adv_env.evaluation.robustness_command import add_robustness_command
 from battery_adv_env.evaluation.robustness_report import robustness_report, write_robustness
 
 
+class _Myopic:
+    """A cheap policy of the paper's plant: ``u = clip(x + S_0)`` empties the battery each step."""
+
+    system = InputDrivenSystem.paper()
+    horizon = 5
+
+    def __init__(self, u_min, u_max):
+        self.u_min, self.u_max = np.atleast_1d(u_min), np.atleast_1d(u_max)
+
+    def act(self, observation):
+        u = np.asarray(observation["state"]) + np.asarray(observation["forecast"])[0]
+        return np.clip(u, self.u_min, self.u_max)
+
+    def first_action_jacobians(self, x0, forecast, *, time=0):
+        from battery_adv_env.control.state_sensitivity import FirstActionJacobians
+
+        u = self.act({"state": x0, "forecast": forecast})
+        free = float(np.all((u > self.u_min) & (u < self.u_max)))
+        d_forecast = np.zeros((1, self.horizon))
+        d_forecast[0, 0] = free
+        return FirstActionJacobians(u, np.array([[free]]), d_forecast)
+
+
 @pytest.fixture(scope="module")
 def report():
+    from battery_adv_env.evaluation.protocol import paper_protocol
+
+    proto = paper_protocol().datasets["arima"]
     return robustness_report(
-        ["arima"], held_out=2, attacks=["random", "cost", "stealthy"], steps=2, progress=False
+        ["arima"],
+        held_out=2,
+        attacks=["random", "cost", "stealthy"],
+        steps=2,
+        progress=False,
+        policies={"arima": {"myopic": _Myopic(proto.u_min, proto.u_max)}},
     )
 
 
@@ -52,7 +83,7 @@ def test_the_table_pairs_every_group(report):
     table = report.table
     assert set(table["windows"]) == {"paper", "held_out"}
     assert set(table["controller"]) == {
-        "lqr", "mpc", "robust_mpc_0.5x", "robust_mpc_1x", "robust_mpc_2x",
+        "lqr", "mpc", "robust_mpc_0.5x", "robust_mpc_1x", "robust_mpc_2x", "myopic",
     }  # fmt: skip
     paper = table[table["windows"] == "paper"]
     assert (paper["n"] == 10).all()
@@ -128,3 +159,91 @@ def test_closed_loop_rows_pair_each_episode_with_its_clean_run():
     for i in (0, 1):
         clean = orig[orig["series"] == i]["cost"].iloc[0]
         np.testing.assert_array_equal(rows[rows["series"] == i]["clean_cost"], clean)
+
+
+class _MPCPolicy:
+    """The box MPC behind the policy interface (``act`` only): an independent reference.
+
+    As a policy it must give exactly the MPC's own closed-loop episodes, so
+    every policy row can be checked against `closed_loop_rows` of the MPC.
+    """
+
+    def __init__(self, mpc, u_min, u_max):
+        self.mpc, self.system, self.horizon = mpc, mpc.system, mpc.horizon
+        self.u_min, self.u_max = np.atleast_1d(u_min), np.atleast_1d(u_max)
+
+    def act(self, observation):
+        return self.mpc.plan(observation["state"], observation["forecast"]).u[0]
+
+    def first_action_jacobians(self, x0, forecast, *, time=0):
+        from battery_adv_env.attacks.episode import first_action_jacobians
+
+        return first_action_jacobians(self.mpc, x0, forecast, time)
+
+
+def _two_windows():
+    from battery_adv_env.evaluation.protocol import paper_protocol, paper_series
+    from battery_adv_env.evaluation.series import SeriesSet
+
+    s = paper_series("arima")
+    return SeriesSet("arima", s.values[:2, :20], s.ids[:2], None, {}), paper_protocol().datasets[
+        "arima"
+    ]
+
+
+def test_a_policy_victim_runs_the_episodes_of_the_controller_it_wraps():
+    from battery_adv_env.control import MPCController
+    from battery_adv_env.evaluation.robustness_closed import closed_loop_rows, policy_rows
+
+    two, proto = _two_windows()
+    mpc = MPCController(InputDrivenSystem.paper(), 6, u_min=proto.u_min, u_max=proto.u_max)
+    policy = _MPCPolicy(mpc, proto.u_min, proto.u_max)
+    attacks = ["random", "online_cost"]
+    got = policy_rows(two, proto, {"wrapped": policy}, attacks=attacks, steps=1)
+    want = closed_loop_rows(two, proto, attacks=attacks, steps=1, horizon=6)
+    assert set(got["controller"]) == {"wrapped"}
+    keys = ["attack", "budget", "series"]
+    got, want = got.sort_values(keys), want.sort_values(keys)
+    np.testing.assert_array_equal(got[keys].to_numpy(), want[keys].to_numpy())
+    np.testing.assert_allclose(got["cost"], want["cost"], rtol=1e-12)
+    np.testing.assert_allclose(got["clean_cost"], want["clean_cost"], rtol=1e-12)
+
+
+def test_the_report_takes_policies_and_writes_the_tradeoff(report, tmp_path):
+    with pytest.raises(ValueError, match="`policies` must be keyed by datasets"):
+        robustness_report(["arima"], policies={"pjm": {"x": None}}, progress=False)
+    rows = report.rows[report.rows["controller"] == "myopic"]
+    assert set(rows["setting"]) == {"closed_loop"}
+    assert set(rows["windows"]) == {"paper"}
+    assert {"random", "cost", "transfer_mpc", "online_cost", "closed_loop_cost"} <= set(
+        rows["attack"]
+    )
+    # the white-box closed-loop attack hurts its victim at least as much as Random, on average
+    mean = rows.groupby("attack")["cost"].mean()
+    assert mean["closed_loop_cost"] >= mean["random"]
+    assert "myopic" in set(report.table["controller"])
+    files = write_robustness(report, tmp_path)
+    assert files["tradeoff_figure"].read_bytes()[:4] == b"\x89PNG"
+    assert "Cost increase against detection" in files["markdown"].read_text()
+
+
+def test_the_readme_summary_is_written_between_its_markers(report, tmp_path):
+    from battery_adv_env.evaluation.robustness_summary import SUMMARY_MARKERS, write_summary
+
+    readme = tmp_path / "README.md"
+    readme.write_text("# x\n" + "\n".join(SUMMARY_MARKERS) + "\ntail\n")
+    assert write_summary(report, readme)
+    text = readme.read_text()
+    body = text.split(SUMMARY_MARKERS[0])[1].split(SUMMARY_MARKERS[1])[0]
+    assert "| ARIMA | lqr | 1 |" in body  # open loop, paper windows
+    assert "| ARIMA | myopic | 1 |" in body  # the policy's closed-loop row
+    best = report.table.query(
+        "windows == 'paper' and setting == 'open_loop' and controller == 'lqr' and budget == 1"
+    )
+    top = best.loc[best["increase_pct"].idxmax()]
+    assert f"{top['attack']}: {top['increase_pct']:+.3g} %" in body
+    assert text.endswith("tail\n")
+    bare = tmp_path / "bare.md"
+    bare.write_text("no markers\n")
+    with pytest.raises(ValueError, match="must contain the lines"):
+        write_summary(report, bare)
