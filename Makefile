@@ -16,12 +16,15 @@ export PIP_CONSTRAINT := $(abspath constraints.txt)
 
 install: $(VENV)/.installed
 
-# torch==2.13.0 first (the CPU wheel on disk), then the package with every extra the tests need.
+# torch==2.13.0 first (the CPU wheel on disk), then the package with every extra the tests need;
+# then the numba MPC kernels are compiled ahead of time into their on-disk cache, so the first plan()
+# of every later process loads them (about 0.5 s) instead of compiling them (about a minute).
 $(VENV)/.installed: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet torch==2.13.0
 	$(BIN)/python -m pip install --quiet -e ".[rl,dask,dev,bench]"
+	$(BIN)/python -c "from battery_adv_env.control.mpc import warm_up; print(f'MPC kernels compiled ahead of time in {warm_up():.1f} s')"
 	touch $@
 
 demo: install

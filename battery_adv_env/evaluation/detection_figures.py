@@ -46,11 +46,11 @@ def roc_figure(study: DetectionStudy, detectors: Any = None) -> Any:
     fig = new_figure((4.2 * len(names), 4.0))
     axes = fig.subplots(1, len(names), squeeze=False)[0]
     attacks = list(dict.fromkeys(study.table["attack"]))
-    deltas = sorted(set(study.table["delta"]))
     colours = {a: f"C{i}" for i, a in enumerate(attacks)}
-    styles = ["-", "--", ":", "-."]
+    styles = [":", "--", "-", "-."]  # by budget, smallest first, in each panel
     for ax, name in zip(axes, names, strict=True):
         rows = study.table[study.table["detector"] == name]
+        deltas = sorted(set(rows["delta"]))
         for row in rows.itertuples():
             fpr, tpr = study.roc(name, row.attack, row.delta)
             ls = styles[deltas.index(row.delta) % len(styles)]

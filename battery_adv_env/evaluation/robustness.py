@@ -67,6 +67,7 @@ class RobustnessResult:
         skipped: (what, why) of the parts left out (a missing model, ...).
         seconds: wall time of the run.
         tradeoff: the cost-detection trade-off (`tradeoff_report`), or None.
+        roc: the detection study behind its ROC curves (a `DetectionStudy`), or None.
     """
 
     table: pd.DataFrame
@@ -74,6 +75,7 @@ class RobustnessResult:
     skipped: list[tuple[str, str]] = field(default_factory=list)
     seconds: float = 0.0
     tradeoff: pd.DataFrame | None = None
+    roc: Any = None
 
 
 def held_out_series(dataset: str, count: int = 10, *, data_path: Any = None) -> SeriesSet:

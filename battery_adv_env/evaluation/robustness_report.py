@@ -8,7 +8,7 @@ It runs, per dataset (PJM, ARIMA) and window set (the paper's, held-out):
 2. optionally (``closed_loop=True``) the closed-loop rows of the re-planning
    MPC (`battery_adv_env.evaluation.robustness_closed`);
 3. with ``policies`` (the RL controllers of ``agents``, handed in by the
-   caller), their closed-loop rows (`policy_rows`) on the paper's windows;
+   caller), their closed-loop rows (`policy_rows`);
 4. the trade-off of cost increase against detection probability
    (`battery_adv_env.evaluation.robustness_tradeoff`), unless ``tradeoff=False``;
 
@@ -16,7 +16,8 @@ aggregates them (`battery_adv_env.evaluation.robustness_table.aggregate`) and
 writes ``robustness.csv`` (the table), ``robustness_rows.csv`` (per window),
 ``robustness.md``, optionally ``robustness.json``, the figures
 ``robustness_cost_vs_delta.png`` and ``robustness_price.png``, and the
-trade-off's ``robustness_tradeoff.csv`` and ``robustness_tradeoff.png``.
+trade-off's ``robustness_tradeoff.csv`` and ``robustness_tradeoff.png``, and the ROC
+curves of the chi-square detector at the paper's budgets, ``robustness_roc.png``.
 """
 
 from __future__ import annotations
@@ -126,13 +127,14 @@ def robustness_report(
         datasets: "pjm" and/or "arima".
         held_out: held-out windows per dataset (0: the paper's only).
         attacks: the open-loop attacks; "learned" runs only with ``learned_model``.
-        closed_loop: add the closed-loop rows of the re-planning MPC (minutes).
+        closed_loop: add the closed-loop rows of the re-planning MPC on both
+            window sets (minutes).
         steps: PGD steps of the gradient attacks (and Adam steps in the closed loop).
         seed: the seed of every draw.
         learned_model: a learned attack's model file (trusted files only).
         policies: by dataset, label -> a policy victim with ``act(observation)``
             (e.g. ``{"arima": {"rl": RLController(...), "rl_adv": ...}}``; see
-            `policy_rows`), run in the closed loop on the paper's windows.
+            `policy_rows`), run in the closed loop on both window sets.
         tradeoff: add the cost-detection trade-off (`tradeoff_report`, a few seconds).
         data_path: the PJM data.
         progress: a tqdm bar over the (dataset, window set) runs.
@@ -178,8 +180,8 @@ def robustness_report(
             "seed": seed,
             "detector": detectors[name],
             "false_alarm_rate": FALSE_ALARM_RATE,
-            "closed_loop": closed_loop and windows == "paper",
-            "policies": policies.get(name) if windows == "paper" else None,
+            "closed_loop": closed_loop,
+            "policies": policies.get(name),
             "progress": progress,
         }
         if learned_model is not None:
@@ -187,14 +189,15 @@ def robustness_report(
         frames.append(_dataset_rows(name, windows, series, attacks, options))
         skipped += [(s["attack"], s["reason"]) for s in frames[-1].attrs.get("skipped", [])]
     rows = pd.concat(frames, ignore_index=True)
+    skipped = list(dict.fromkeys(skipped))  # each dataset and window set says it again
     table = aggregate(rows, seed=seed)
-    trade = None
+    trade = roc = None
     if tradeoff:
         from battery_adv_env.evaluation.robustness_tradeoff import tradeoff_report
 
-        trade = tradeoff_report(datasets, seed=seed, data_path=data_path)
+        trade, roc = tradeoff_report(datasets, seed=seed, data_path=data_path)
     seconds = time.perf_counter() - start
-    return RobustnessResult(table, rows, skipped, seconds, tradeoff=trade)
+    return RobustnessResult(table, rows, skipped, seconds, tradeoff=trade, roc=roc)
 
 
 def _markdown(result: RobustnessResult) -> str:
@@ -263,4 +266,9 @@ def write_robustness(
         files["tradeoff"] = out / "robustness_tradeoff.csv"
         result.tradeoff.to_csv(files["tradeoff"], index=False)
         files["tradeoff_figure"] = tradeoff_plot(result.tradeoff, out / "robustness_tradeoff.png")
+    if result.roc is not None:
+        from battery_adv_env.evaluation.detection_figures import roc_figure
+        from battery_adv_env.evaluation.panels import save_figure
+
+        files["roc"] = save_figure(roc_figure(result.roc), out / "robustness_roc.png")
     return files

@@ -16,6 +16,7 @@ percentage is the ratio of the means over the clean forecasts' cost.
 
 from __future__ import annotations
 
+import functools
 import itertools
 from collections.abc import Sequence
 from pathlib import Path
@@ -78,8 +79,11 @@ def _perturbations(attack: Attack, x0: np.ndarray, S: np.ndarray, F: np.ndarray)
 def _study(
     data: DetectionData, detector: Any, made: dict[tuple[str, float], Attack], *,
     ctrl: LQRController, n_draws: int, alpha: float, seed: int,
-) -> pd.DataFrame:  # fmt: skip
-    """`detection_study`'s table for one detector, with the LQR's costs in closed form."""
+) -> tuple[pd.DataFrame, np.ndarray, dict[tuple[str, float], np.ndarray]]:  # fmt: skip
+    """`detection_study`'s table for one detector, with the LQR's costs in closed form.
+
+    Also returns the clean scores and, by (attack, delta), the tampered ones (for ROC curves).
+    """
     system, x0, T = ctrl.system, ctrl.system.check_x0(1.0), ctrl.horizon
     psi, rng, forecaster = system.lift(T).Psi, np.random.default_rng(seed), DayAheadForecast()
     clean, cost0 = [], []
@@ -107,7 +111,7 @@ def _study(
             "alpha": alpha, "threshold": thr, "n": int(pos.size),
             "detector_binds": float(np.mean(binds[(a, d)])) if a == "stealthy" else np.nan,
         })  # fmt: skip
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows), neg, {key: np.concatenate(v) for key, v in scores.items()}
 
 
 def tradeoff_study(
@@ -119,7 +123,8 @@ def tradeoff_study(
     n_draws: int = 50,
     seed: int = 0,
     data_path: Any = None,
-) -> pd.DataFrame:
+    keep_scores: bool = False,
+) -> Any:
     """Return the cost increase and detection rate of every attack at every budget.
 
     Args:
@@ -134,13 +139,16 @@ def tradeoff_study(
         n_draws: clean forecasts per window.
         seed: seed of the detector's fit, the forecasts and the random attack.
         data_path: file or directory of the PJM data (see `load_pjm`).
+        keep_scores: also return the detector's clean scores and, by (attack,
+            delta), the tampered ones (for ROC curves).
 
     Returns:
         One row per (attack, delta), by attack (`ATTACKS`) then delta: "dataset", "attack",
         "delta", "detection_rate" (share of tampered forecasts over the threshold),
         "cost_increase_pct", "auc", "cost_increase", "clean_alarm_rate", "alpha", "threshold",
         "n", "detector_binds" (stealthy: share of windows where the detector, not the budget,
-        limits it) and "beta" (``detection_rate``).
+        limits it) and "beta" (``detection_rate``); with ``keep_scores``, the
+        tuple ``(frame, clean_scores, tampered_scores)``.
 
     Raises:
         ValueError: on an unknown ``dataset``, a negative or NaN budget, a
@@ -174,11 +182,16 @@ def tradeoff_study(
     ctrl = LQRController(paper_protocol().system(), T)
     factories = _attacks(ctrl, detector, alpha, beta, seed)
     made = {(a, float(d)): factories[a](float(d)) for a in ATTACKS for d in grid}
-    frame = _study(data, detector, made, ctrl=ctrl, n_draws=n_draws, alpha=alpha, seed=seed)
+    frame, neg, pos = _study(
+        data, detector, made, ctrl=ctrl, n_draws=n_draws, alpha=alpha, seed=seed
+    )
     frame.insert(0, "dataset", dataset)
     frame["beta"] = np.nan if beta is None else beta
     order = frame["attack"].map(ATTACKS.index)
-    return frame.iloc[np.lexsort((frame["delta"], order))].reset_index(drop=True)
+    frame = frame.iloc[np.lexsort((frame["delta"], order))].reset_index(drop=True)
+    if keep_scores:
+        return frame, neg, pos
+    return frame
 
 
 def _check_frame(frame: Any) -> pd.DataFrame:
@@ -286,6 +299,17 @@ def tradeoff_markdown(frame: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
+def _roc_entries(
+    rows: list, attacked: dict, label: str, paper: set, frame: pd.DataFrame, scores: dict,
+    attack: str, as_name: str,
+) -> None:  # fmt: skip
+    """Append ``attack``'s rows at the ``paper`` budgets (as ``as_name``) and their scores."""
+    mine = frame[frame["delta"].isin(paper) & (frame["attack"] == attack)]
+    for row in mine.itertuples(index=False):
+        rows.append({"detector": label, "attack": as_name, "delta": row.delta, "auc": row.auc})
+        attacked[(label, as_name, row.delta)] = scores[(attack, row.delta)]
+
+
 def tradeoff_report(
     datasets: Sequence[str] = _DATASETS,
     *,
@@ -293,7 +317,7 @@ def tradeoff_report(
     false_alarm_rate: float = 0.05,
     seed: int = 0,
     data_path: Any = None,
-) -> pd.DataFrame:
+) -> tuple[pd.DataFrame, Any]:
     """Return the robustness report's trade-off: `tradeoff_study` per dataset, and more stealth.
 
     Added to each dataset's study: the stealthy attack that accepts each
@@ -304,17 +328,37 @@ def tradeoff_report(
     ``beta`` under the detector's Gaussian model, which trades cost for stealth.
     Those rows are labelled ``"stealthy (beta=...)"``.
 
+    Returns:
+        The trade-off frame, and a `DetectionStudy` at the paper's budgets
+        (Random, Cost Adv and the stealthy attacks of ``detection_rates``; the
+        plain stealthy one is Cost Adv there) with one "detector" per dataset
+        ("PJM: chi-square", ...), for `roc_figure`.
+
     Example:
-        >>> frame = tradeoff_report(["arima"], detection_rates=[0.25])
-        >>> sorted(set(frame["attack"]))
-        ['cost', 'random', 'stealthy', 'stealthy (beta=0.25)']
+        >>> frame, roc = tradeoff_report(["arima"], detection_rates=[0.25])
+        >>> sorted(set(frame["attack"])), sorted(set(roc.table["delta"]))
+        (['cost', 'random', 'stealthy', 'stealthy (beta=0.25)'], [0.3, 1.0, 3.0])
     """
-    frames = []
+    from battery_adv_env.evaluation.detection import DetectionStudy
+    from battery_adv_env.evaluation.protocol import paper_protocol
+
+    frames, roc_rows, clean, attacked = [], [], {}, {}
     for name in datasets:
         common = {"false_alarm_rate": false_alarm_rate, "seed": seed, "data_path": data_path}
-        frames.append(tradeoff_study(name, **common))
+        plain, neg, pos = tradeoff_study(name, keep_scores=True, **common)
+        frames.append(plain)
+        label = f"{name.upper()}: chi-square"
+        clean[label] = neg
+        paper = {float(d) for d in paper_protocol().datasets[name].deltas}
+        add_roc = functools.partial(_roc_entries, roc_rows, attacked, label, paper)
+        add_roc(plain, pos, "random", "random")
+        add_roc(plain, pos, "cost", "cost")
         for beta in detection_rates:
-            extra = tradeoff_study(name, detection_rate=beta, **common)
-            extra = extra[extra["attack"] == "stealthy"].assign(attack=f"stealthy (beta={beta:g})")
-            frames.append(extra)
-    return pd.concat(frames, ignore_index=True)
+            extra, _, extra_pos = tradeoff_study(
+                name, detection_rate=beta, keep_scores=True, **common
+            )
+            as_name = f"stealthy (beta={beta:g})"
+            add_roc(extra, extra_pos, "stealthy", as_name)
+            frames.append(extra[extra["attack"] == "stealthy"].assign(attack=as_name))
+    roc = DetectionStudy(pd.DataFrame(roc_rows), clean, attacked)
+    return pd.concat(frames, ignore_index=True), roc

@@ -214,7 +214,7 @@ def test_the_report_takes_policies_and_writes_the_tradeoff(report, tmp_path):
         robustness_report(["arima"], policies={"pjm": {"x": None}}, progress=False)
     rows = report.rows[report.rows["controller"] == "myopic"]
     assert set(rows["setting"]) == {"closed_loop"}
-    assert set(rows["windows"]) == {"paper"}
+    assert set(rows["windows"]) == {"paper", "held_out"}
     assert {"random", "cost", "transfer_mpc", "online_cost", "closed_loop_cost"} <= set(
         rows["attack"]
     )
@@ -224,6 +224,11 @@ def test_the_report_takes_policies_and_writes_the_tradeoff(report, tmp_path):
     assert "myopic" in set(report.table["controller"])
     files = write_robustness(report, tmp_path)
     assert files["tradeoff_figure"].read_bytes()[:4] == b"\x89PNG"
+    assert files["roc"].read_bytes()[:4] == b"\x89PNG"
+    # the ROC study's AUCs are the trade-off's at the paper's budgets (the same scores)
+    trade = report.tradeoff.set_index(["attack", "delta"])["auc"]
+    for row in report.roc.table.itertuples():
+        assert row.auc == trade[(row.attack, row.delta)]
     assert "Cost increase against detection" in files["markdown"].read_text()
 
 
