@@ -277,6 +277,27 @@ class InputDrivenSystem:
                 f"not finite (largest |{name}| {float(np.max(np.abs(S))):.3g}); rescale the problem"
             )
 
+    def safe_drive(self, horizon: int) -> tuple[float, float]:
+        """Return ``(gain, limit)``: `check_scale` passes when ``|x0| + gain |S| <= limit``.
+
+        ``|x0|`` and ``|S|`` are largest absolute entries (both below ``1e100``).
+        Kernels that cannot afford the check per call screen their inputs with
+        this and leave the rest to `check_scale`. ``limit`` is 0 for systems whose
+        norms are too large for the screen.
+
+        Example:
+            >>> gain, limit = InputDrivenSystem.paper().safe_drive(24)
+            >>> gain, bool(limit > 1e100)
+            (24.0, True)
+        """
+        log_a, log_c, log_q = self._log_norms
+        if max(log_a, log_c, log_q) >= 100.0:
+            return 0.0, 0.0
+        T = int(horizon)
+        log_drive = 0.5 * (_LOG_SAFE_COST - log_q - math.log(T + 1.0) - 2.0 * T * max(log_a, 0.0))
+        limit = math.exp(min(log_drive, 700.0)) if log_drive > -700.0 else 0.0
+        return T * math.exp(log_c), limit
+
     def _free_cost(self, x0: np.ndarray, S: np.ndarray) -> float:
         """Return ``J(0; S, x0)`` (inf or NaN when it overflows)."""
         with np.errstate(over="ignore", invalid="ignore"):

@@ -377,7 +377,10 @@ def format_solver_table(rows: list[dict]) -> str:
         lines.append(f"| {label} | {ours} | " + " | ".join(cells) + f" | {fastest} | {dev_text} |")
     lines += ["", "How each library is used (versions as installed):", ""]
     lines += [f"- {lib.key} {_version(lib)}: {lib.how}" for lib in LIBRARIES]
-    lines.append("- ours: `MPCController.plan` (`jacobian_with_plan` in the jacobian row).")
+    lines.append(
+        "- ours: `MPCController.plan`, warm-started from its own previous plan"
+        " (`jacobian_with_plan` in the jacobian row)."
+    )
     return "\n".join(lines)
 
 

@@ -3,7 +3,7 @@
 Kept apart from `battery_adv_env.control.batch` because numba caches compiled
 functions keyed by their source file: editing the Python logic there must not
 force the (minutes-long) recompile of these loops, which have the MPC kernel
-compiled in. After an edit of `battery_adv_env.control._riccati_ipm`, delete this
+compiled in. After an edit of `battery_adv_env.control.qp`, delete this
 module's numba cache (``__pycache__/_batch_kernel.*.nbi|nbc``): numba does not
 track the callee, and the tests (batch against single plans) catch a stale one.
 
@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from battery_adv_env.control._riccati_ipm import solve_mpc
+from battery_adv_env.control.qp import solve_mpc
 
 __all__ = ["solve_serial"]
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from battery_adv_env.control._riccati_ipm import riccati_factor
+from battery_adv_env.control.qp import riccati_factor
 
 __all__ = ["first_action_rows"]
 

@@ -26,8 +26,9 @@ import numpy as np
 import scipy.linalg
 from numba import njit
 
-from battery_adv_env.control._riccati_ipm import _chol, _chol_solve, riccati_factor, riccati_solve
 from battery_adv_env.control.base import Plan
+from battery_adv_env.control.qp import chol, riccati_factor, riccati_solve
+from battery_adv_env.control.qp.dense import chol_solve
 from battery_adv_env.control.reference import Bounds
 from battery_adv_env.system import InputDrivenSystem
 
@@ -213,7 +214,7 @@ def active_set_jacobian(A, B, C, Q2, R2, ucode, gsign, energy_row, row_idx):
             avg = 0.5 * (Sc[r, q] + Sc[q, r])
             Sc[r, q] = avg
             Sc[q, r] = avg
-    if nrow > 0 and not _chol(Sc, nrow):
+    if nrow > 0 and not chol(Sc, nrow):
         return False, J
     Jx = np.zeros(((T + 1) * n, T * p)) if row_idx.shape[0] > 0 else np.zeros((0, T * p))
     _batched(A, B, C, R2, fixed, P, Lc, Kg, Acl, J, Jx)
@@ -235,7 +236,7 @@ def active_set_jacobian(A, B, C, Q2, R2, ucode, gsign, energy_row, row_idx):
         for cc in range(Tp):
             for r in range(nrow):
                 vec[r] = DJ[r, cc]
-            _chol_solve(Sc, vec, nrow)
+            chol_solve(Sc, vec, nrow)
             for r in range(nrow):
                 DJ[r, cc] = vec[r]
         for t in range(T):
@@ -294,7 +295,7 @@ def _batched(A, B, C, R2, fixed, P, Lc, Kg, Acl, J, Jx):
         for j in range(m):
             for i in range(m):
                 col[i] = 1.0 if i == j else 0.0
-            _chol_solve(Lc[t], col, m)
+            chol_solve(Lc[t], col, m)
             for i in range(m):
                 Hinv[i, j] = 0.0 if (fixed[t, i] or fixed[t, j]) else col[i]
         for i in range(m):

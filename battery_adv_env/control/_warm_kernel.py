@@ -3,9 +3,9 @@
 `warm_solve` takes, for each of N problems, a guess of which inputs sit at a
 bound (``ucodes``: the previous step's solution shifted by one step, say),
 solves the equality-constrained QP on that guess exactly
-(`battery_adv_env.control._riccati_ipm.polish_solve`, the MPC kernel's own
-polish) and accepts the result only when its scale-aware KKT residual
-(`battery_adv_env.control._riccati_ipm.kkt_measure`) is at most ``tol``, the
+(`battery_adv_env.control.qp.active_set.active_set_rounds`, the MPC
+kernel's own polish rounds) and accepts the result only when its scale-aware KKT residual
+(`battery_adv_env.control.qp.kkt_measure`) is at most ``tol``, the
 kernel's optimality test: an accepted plan is then the (unique) optimum. For
 problems with input bounds only (no state bounds, no energy budget).
 
@@ -18,35 +18,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from battery_adv_env.control._riccati_ipm import kkt_measure, polish_solve
+from battery_adv_env.control.qp import kkt_measure
+from battery_adv_env.control.qp.active_set import active_set_rounds
 
 __all__ = ["warm_solve"]
-
-
-@njit(cache=True, error_model="numpy")
-def _update_codes(codes, u, zul, zuu, ulo, uhi):
-    """One primal-dual active-set step; return whether a code changed.
-
-    Free entries outside the box get fixed at the violated bound; bound entries
-    whose multiplier has the wrong sign are freed.
-    """
-    changed = False
-    T, m = codes.shape
-    for t in range(T):
-        for i in range(m):
-            cd = codes[t, i]
-            new = cd
-            if cd == 0:
-                if u[t, i] < ulo[t, i]:
-                    new = 1
-                elif u[t, i] > uhi[t, i]:
-                    new = 2
-            elif (cd == 1 and zul[t, i] < 0.0) or (cd == 2 and zuu[t, i] < 0.0):
-                new = 0
-            if new != cd:
-                codes[t, i] = new
-                changed = True
-    return changed
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
@@ -70,6 +45,8 @@ def warm_solve(A, B, C, Q2, R2, ulo, uhi, xlo, xhi, X0, S, ucodes, tol, rounds, 
     gsign = np.zeros((T, m))
     no_rows = np.zeros(0, dtype=np.int64)
     no_vals = np.zeros(0)
+    no_act = np.zeros(0, dtype=np.bool_)
+    epi = np.zeros((T, m), dtype=np.bool_)
     c = np.empty((T, n))
     x = np.empty((T + 1, n))
     for k in range(N):
@@ -79,16 +56,12 @@ def warm_solve(A, B, C, Q2, R2, ulo, uhi, xlo, xhi, X0, S, ucodes, tol, rounds, 
                 for j in range(p):
                     acc += C[i, j] * S[k, t, j]
                 c[t, i] = acc
+        # exact sign tests (tolerances 0), and the KKT residual decides (not stationarity)
+        res = active_set_rounds(A, B, Q2, R2, c, X0[k], ulo, uhi, np.inf, False, no_rows, no_rows,
+                                no_vals, no_vals, epi, ucodes[k], gsign, no_act, False, 0.0, 0.0,
+                                rounds + 1, np.inf)  # fmt: skip
         ok[k] = False
-        for _ in range(rounds + 1):
-            res = polish_solve(
-                A, B, Q2, R2, c, X0[k], ulo, uhi, np.inf, ucodes[k], gsign, False, no_rows,
-                no_vals, no_vals,
-            )  # fmt: skip
-            if not res[0]:
-                break
-            if _update_codes(ucodes[k], res[1], res[4], res[5], ulo, uhi):
-                continue  # a sign test failed: try the corrected active set
+        if res[0]:
             kkt = kkt_measure(
                 A, B, Q2, R2, c, X0[k], ulo, uhi, xlo, xhi, np.inf, res[1], res[3], res[4],
                 res[5], res[6], res[7], 0.0, res[9], x,
@@ -96,4 +69,3 @@ def warm_solve(A, B, C, Q2, R2, ulo, uhi, xlo, xhi, X0, S, ucodes, tol, rounds, 
             if kkt <= tol:
                 ok[k] = True
                 U[k] = res[1]
-            break

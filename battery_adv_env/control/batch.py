@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from battery_adv_env._validation import as_real_array
-from battery_adv_env.control import _riccati_ipm as ipm
+from battery_adv_env.control import qp
 from battery_adv_env.control._batch_kernel import solve_serial
 from battery_adv_env.control.base import Plan
 
@@ -237,7 +237,7 @@ def solve_batch(ctrl: Any, X0: np.ndarray, S: np.ndarray) -> tuple[dict[str, np.
         "zxl": np.zeros((N, T + 1, n)),
         "zxu": np.zeros((N, T + 1, n)),
         "g": np.zeros((N, T, m)),
-        "i": np.full((N, 3), ipm.CODE_FAILED, dtype=np.int64),
+        "i": np.full((N, 3), qp.CODE_FAILED, dtype=np.int64),
         "f": np.zeros((N, 4)),
     }
     if ctrl.method == "fast" and not ctrl._energy_infeasible:
@@ -245,7 +245,7 @@ def solve_batch(ctrl: Any, X0: np.ndarray, S: np.ndarray) -> tuple[dict[str, np.
                 ctrl._xhi, ctrl._E, ctrl._kind, ctrl._idx, ctrl._sgn, ctrl._h, ctrl._esg,
                 ctrl._fixed, ctrl._ufixv, ctrl._trace, ctrl._opts)  # fmt: skip
         _run_kernel(prob, X0, S, a)
-    todo = np.flatnonzero(a["i"][:, 0] != ipm.CODE_OPTIMAL)
+    todo = np.flatnonzero(a["i"][:, 0] != qp.CODE_OPTIMAL)
     plans = {int(i): ctrl.plan(X0[i], S[i]) for i in todo}
     objective = a["f"][:, 2]
     ok = np.isfinite(objective) & np.isfinite(a["u"].reshape(N, -1)).all(axis=1)

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from battery_adv_env._validation import as_real_array
-from battery_adv_env.control import _riccati_ipm as ipm
+from battery_adv_env.control import qp
 from battery_adv_env.control._warm_kernel import warm_solve
 from battery_adv_env.control.batch import check_batch, solve_batch
 
@@ -72,7 +72,7 @@ def _replan(ctrl: Any, X0: np.ndarray, S: np.ndarray) -> np.ndarray:
                 ctrl._xlo, ctrl._xhi)  # fmt: skip
         # one thread: ~11 us a problem, less than handing half the batch to another thread
         # costs on a busy machine (measured: 1.66 ms serial vs 1.95 ms split, N = 64, H = 50)
-        warm_solve(*head, X0, S, codes, ipm.KKT_OPTIMAL, WARM_ROUNDS, U, ok)
+        warm_solve(*head, X0, S, codes, qp.KKT_OPTIMAL, WARM_ROUNDS, U, ok)
         todo = np.flatnonzero(~ok)
     if todo.size:
         arrays, plans = solve_batch(ctrl, X0[todo], S[todo])

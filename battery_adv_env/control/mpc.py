@@ -10,7 +10,7 @@ The problem, on the forecast ``S_hat`` (shape ``(T, p)``) from ``x0``::
 
 ``method="fast"`` (default) solves the sparse stage-wise problem with a numba
 Riccati interior point method followed by an exact active-set polish
-(`battery_adv_env.control._riccati_ipm`); ``method="reference"`` solves the same
+(`battery_adv_env.control.qp`); ``method="reference"`` solves the same
 problem with cvxpy + Clarabel (compiled once, DPP). Both report the multipliers
 in the conventions of `battery_adv_env.control.reference`.
 """
@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from battery_adv_env.control import _riccati_ipm as ipm
+from battery_adv_env.control import qp
 from battery_adv_env.control._bounds import make_bounds
 from battery_adv_env.control._sensitivity import (
     active_set_jacobian,
@@ -31,6 +31,7 @@ from battery_adv_env.control._sensitivity import (
 from battery_adv_env.control.base import Controller, Plan
 from battery_adv_env.control.batch import PlanBatch, plan_batch
 from battery_adv_env.control.batch_act import act_batch
+from battery_adv_env.control.mpc_warm import WarmStart, kernel_plan
 from battery_adv_env.control.reference import ReferenceProblem
 from battery_adv_env.control.state_sensitivity import FirstActionJacobians, mpc_first_action
 from battery_adv_env.system import InputDrivenSystem
@@ -68,7 +69,9 @@ def warm_up() -> float:
         ),
     ):
         kw = {"u_min": -1.0, "u_max": 1.0, "x_min": -5.0, "x_max": 5.0, "energy_budget": 3.0}
-        MPCController(system, 4, **kw).jacobian_with_plan(x0, S)
+        ctrl = MPCController(system, 4, **kw)
+        ctrl.jacobian_with_plan(x0, S)
+        ctrl.plan(np.asarray(x0, dtype=float), S + 0.1)  # the warm start from that plan
         MPCController(system, 4).first_action_jacobians(x0, S)  # plans, then its own kernel
     # the batch loops (their signatures depend on array types only, so one system covers all)
     ctrl = MPCController(InputDrivenSystem.paper(), 3, u_min=0.0, u_max=1.0)
@@ -96,6 +99,10 @@ class MPCController(Controller):
         replan: see `Controller`.
         method: "fast" (numba Riccati interior point + exact polish) or
             "reference" (cvxpy + Clarabel, compiled once).
+        warm_start: start each fast solve from the active set of the previous
+            optimal plan (`battery_adv_env.control.mpc_warm`); the plan is kept
+            only if it passes the cold solve's KKT test, so it is the same optimum
+            (to rounding). ``info["warm_start"]`` tells which plans used it.
 
     Raises:
         TypeError: if a bound is not numeric, ``energy_budget`` is not a real
@@ -130,7 +137,8 @@ class MPCController(Controller):
     did not converge)", "least-violation (...)"), "iterations", "kkt_residual"
     (NaN for an infeasible plan), "violation" (total violation of the state
     bounds and energy budget by the plan), "polished" (the fast solver's exact
-    active-set step succeeded), "note" (infeasible plans only),
+    active-set step succeeded), "warm_start" (fast plans: it came from the warm
+    start, see ``warm_start``), "note" (infeasible plans only),
     "least_violation" (how Clarabel found the least-violation plan: phase 2's
     status and level slack, or "phase 1 only") and
     "multipliers" (``None`` for an infeasible plan), a dict with "u_lower",
@@ -165,6 +173,7 @@ class MPCController(Controller):
         energy_budget: Any = None,
         replan: bool = True,
         method: str = "fast",
+        warm_start: bool = True,
     ) -> None:
         super().__init__(system, horizon, replan=replan)
         if not isinstance(method, str):
@@ -172,6 +181,7 @@ class MPCController(Controller):
         if method not in _METHODS:
             raise ValueError(f"`method` must be one of {_METHODS}, got {method!r}")
         self.method = method
+        self.warm_start = bool(warm_start)
         self.bounds = make_bounds(
             self.horizon, system.n, system.m, u_min, u_max, x_min, x_max, energy_budget
         )
@@ -207,17 +217,17 @@ class MPCController(Controller):
                 j = t * m + i
                 if not fixed[t, i]:
                     if np.isfinite(b.u_lo[t, i]):
-                        rows.append((ipm.KIND_U, j, -1.0, -b.u_lo[t, i]))
+                        rows.append((qp.KIND_U, j, -1.0, -b.u_lo[t, i]))
                     if np.isfinite(b.u_hi[t, i]):
-                        rows.append((ipm.KIND_U, j, 1.0, b.u_hi[t, i]))
+                        rows.append((qp.KIND_U, j, 1.0, b.u_hi[t, i]))
                     if b.energy is not None and esg[t, i] == 0.0:
-                        rows += [(ipm.KIND_EPI, j, 1.0, 0.0), (ipm.KIND_EPI, j, -1.0, 0.0)]
+                        rows += [(qp.KIND_EPI, j, 1.0, 0.0), (qp.KIND_EPI, j, -1.0, 0.0)]
             for i in range(n):
                 j = (t + 1) * n + i
                 if np.isfinite(b.x_lo[t, i]):
-                    rows.append((ipm.KIND_X, j, -1.0, -b.x_lo[t, i]))
+                    rows.append((qp.KIND_X, j, -1.0, -b.x_lo[t, i]))
                 if np.isfinite(b.x_hi[t, i]):
-                    rows.append((ipm.KIND_X, j, 1.0, b.x_hi[t, i]))
+                    rows.append((qp.KIND_X, j, 1.0, b.x_hi[t, i]))
         kind, idx, sgn, h = zip(*rows, strict=True) if rows else ((), (), (), ())
         self._kind = np.asarray(kind, dtype=np.int64)
         self._idx = np.asarray(idx, dtype=np.int64)
@@ -225,7 +235,13 @@ class MPCController(Controller):
         self._h = np.asarray(h, dtype=float)
         self._no_rows = np.zeros(0, dtype=np.int64)
         self._trace = np.zeros((0, 6))
-        self._opts = ipm.default_options()
+        self._opts = qp.default_options()
+        self._warm = WarmStart(
+            (self._A, self._B, self._C, self._Q2, self._R2, self._ulo, self._uhi, self._xlo,
+             self._xhi, self._E, self._kind, self._idx, self._sgn, self._h, self._esg,
+             self._fixed),
+            self.system.safe_drive(self.horizon),
+        )  # fmt: skip
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickle without the compiled cvxpy problems (Clarabel's solver objects do not pickle).
@@ -253,6 +269,10 @@ class MPCController(Controller):
             ValueError: if ``x0`` or ``forecast`` has a wrong shape or a non-finite
                 entry, or the data overflow float64 (see `Controller.plan`).
         """
+        if self.warm_start and self.method == "fast":
+            plan = self._warm.try_plan(x0, forecast)
+            if plan is not None:  # accepted by the KKT test: every number is finite
+                return plan
         return self._check_objective(self._plan(x0, forecast))
 
     def _plan(self, x0: Any, forecast: Any) -> Plan:
@@ -260,9 +280,11 @@ class MPCController(Controller):
             fast = self._fast_inputs(x0, forecast)
             if fast is not None:
                 out = self._run_kernel(*fast)
-                if out[0] == ipm.CODE_OPTIMAL:
+                if out[0] == qp.CODE_OPTIMAL:
+                    if self.warm_start:
+                        self._warm.record(out)
                     return self._plan_from_kernel(out, "optimal")
-                if out[0] != ipm.CODE_BAD_INPUT:
+                if out[0] != qp.CODE_BAD_INPUT:
                     return self._plan_reference(fast[0], fast[1], fallback_from=out)
         x0, S = self._check_inputs(x0, forecast)
         if self._energy_infeasible:
@@ -296,7 +318,7 @@ class MPCController(Controller):
     def _run_kernel(self, x0: np.ndarray, S: np.ndarray, max_iter: int = 60, trace=None) -> tuple:
         if trace is None:
             trace = self._trace
-        return ipm.solve_mpc(
+        return qp.solve_mpc(
             self._A, self._B, self._C, self._Q2, self._R2, self._ulo, self._uhi, self._xlo,
             self._xhi, self._E, x0, S, self._kind, self._idx, self._sgn, self._h, self._esg,
             self._fixed, self._ufixv, 1e-10, max_iter, True, trace, self._opts,
@@ -305,29 +327,16 @@ class MPCController(Controller):
     def _plan_fast(self, x0: np.ndarray, S: np.ndarray) -> Plan:
         out = self._run_kernel(x0, S)
         code = out[0]
-        if code == ipm.CODE_OPTIMAL:
+        if code == qp.CODE_OPTIMAL:
             return self._plan_from_kernel(out, "optimal")
         return self._plan_reference(x0, S, fallback_from=out)
 
-    def _plan_from_kernel(self, out: tuple, status: str, solver: str = "riccati-ipm") -> Plan:
+    def _plan_from_kernel(
+        self, out: tuple, status: str, solver: str = "riccati-ipm", warm: bool = False
+    ) -> Plan:
         (_, iters, u, x, lam, zul, zuu, zxl, zxu, nuE, g, kkt, polished, _mu, obj, viol) = out
-        info = {
-            "solver": solver,
-            "iterations": int(iters),
-            "kkt_residual": float(kkt),
-            "violation": float(viol),
-            "polished": bool(polished),
-            "multipliers": {
-                "u_lower": zul,
-                "u_upper": zuu,
-                "x_lower": zxl[1:],
-                "x_upper": zxu[1:],
-                "costate": lam[1:],
-                "energy": float(nuE),
-                "energy_subgradient": g,
-            },
-        }
-        return Plan(u=u, x=x, status=status, objective=float(obj), info=info)
+        arrays = (u, x, lam, zul, zuu, zxl, zxu, g)
+        return kernel_plan(arrays, (iters, nuE, kkt, polished, obj, viol), status, solver, warm)
 
     def _plan_reference(self, x0: np.ndarray, S: np.ndarray, fallback_from: tuple | None) -> Plan:
         sol = self._reference().solve(x0, S)
@@ -339,7 +348,7 @@ class MPCController(Controller):
         # without state bounds the problem is feasible (the box is not empty and the budget
         # covers its least energy): an "infeasible" report is the solver's numerical failure
         # the reference failed too: keep the fast solver's point if it has one
-        if fallback_from is not None and fallback_from[0] == ipm.CODE_INACCURATE:
+        if fallback_from is not None and fallback_from[0] == qp.CODE_INACCURATE:
             return self._plan_from_kernel(fallback_from, "inaccurate", "riccati-ipm (inaccurate)")
         return self._last_resort(x0, S, f"reference solver: {sol.solver_status}")
 
@@ -348,13 +357,13 @@ class MPCController(Controller):
         pad = np.zeros((1, n))
         x = np.empty((T + 1, n))
         c = np.ascontiguousarray(S @ self._C.T)
-        kkt = ipm.kkt_measure(
+        kkt = qp.kkt_measure(
             self._A, self._B, self._Q2, self._R2, c, x0, self._ulo, self._uhi, self._xlo,
             self._xhi, self._E, u, np.vstack([pad, mult["costate"]]), mult["u_lower"],
             mult["u_upper"], np.vstack([pad, mult["x_lower"]]), np.vstack([pad, mult["x_upper"]]),
             float(mult["energy"]), mult["energy_subgradient"], x,
         )  # fmt: skip
-        obj, viol = ipm.objective_violation(self._Q2, self._R2, self._xlo, self._xhi, self._E, u, x)
+        obj, viol = qp.objective_violation(self._Q2, self._R2, self._xlo, self._xhi, self._E, u, x)
         status = "optimal" if sol.status == "optimal" and kkt <= REFERENCE_KKT_TOL else "inaccurate"
         info = {
             "solver": solver,
@@ -370,7 +379,7 @@ class MPCController(Controller):
         b = self.bounds
         u = np.clip(u, b.u_lo, b.u_hi)
         x = self.system.rollout(x0, u, S)
-        obj, viol = ipm.objective_violation(self._Q2, self._R2, self._xlo, self._xhi, self._E, u, x)
+        obj, viol = qp.objective_violation(self._Q2, self._R2, self._xlo, self._xhi, self._E, u, x)
         info = {
             "solver": solver,
             "iterations": 0,
@@ -407,7 +416,8 @@ class MPCController(Controller):
         Returns:
             A `battery_adv_env.control.batch.PlanBatch`: arrays ``u`` ``(N, T, m)``,
             ``x`` ``(N, T + 1, n)``, ``objective`` ``(N,)`` and ``status``, and
-            ``batch[i]``, the `Plan` of ``plan(x0s[i], forecasts[i])``.
+            ``batch[i]``, the `Plan` of ``plan(x0s[i], forecasts[i])`` solved cold
+            (a batch does not use the warm start of `plan`).
 
         Raises:
             TypeError: if either argument is not an array of real numbers.
@@ -483,7 +493,7 @@ class MPCController(Controller):
     def _last_resort(self, x0: np.ndarray, S: np.ndarray, note: str) -> Plan:
         """Every solver failed: the unconstrained optimum clipped into the box, "inaccurate"."""
         T, m = self.horizon, self.system.m
-        out = ipm.solve_mpc(
+        out = qp.solve_mpc(
             self._A, self._B, self._C, self._Q2, self._R2, self._ulo, self._uhi, self._xlo,
             self._xhi, np.inf, x0, S, self._no_rows, self._no_rows, self._sgn[:0], self._h[:0],
             self._esg, self._fixed, self._ufixv, 1e-10, 0, False, self._trace, self._opts,

@@ -285,7 +285,8 @@ def test_energy_below_box_minimum_is_infeasible_closed_form():
 
 def test_failed_fast_solve_falls_back_to_reference(monkeypatch):
     system, T = InputDrivenSystem.paper(), 20
-    ctrl = MPCController(system, T, u_min=-1.0, u_max=1.0)
+    # no warm start: the second plan would come from the previous plan's active set
+    ctrl = MPCController(system, T, u_min=-1.0, u_max=1.0, warm_start=False)
     S = np.linspace(0, 3, T)
     good = ctrl.plan(0.0, S)
     real = ctrl._run_kernel

@@ -48,7 +48,8 @@ CASES = {
 @pytest.mark.parametrize("N", [1, PARALLEL_MIN_BATCH + 1])
 @pytest.mark.parametrize("kw", CASES.values(), ids=CASES.keys())
 def test_plan_batch_equals_separate_plans(kw, N):
-    ctrl = MPCController(PAPER, T, **kw)
+    # a batch solves cold: compare with cold plans, solver path ("iterations") included
+    ctrl = MPCController(PAPER, T, warm_start=False, **kw)
     S = _forecasts(N, seed=N)
     x0s = np.linspace(-2.0, 2.0, N).reshape(N, 1)
     batch = ctrl.plan_batch(x0s, S)
@@ -74,7 +75,7 @@ def test_multivariate_system_and_reference_method():
     S = _forecasts(PARALLEL_MIN_BATCH, T=6, p=2) / 10.0
     x0s = np.random.default_rng(1).normal(size=(PARALLEL_MIN_BATCH, 2))
     for method, N in (("fast", PARALLEL_MIN_BATCH), ("reference", 2)):
-        ctrl = MPCController(system, 6, u_min=0.0, u_max=1.5, method=method)
+        ctrl = MPCController(system, 6, u_min=0.0, u_max=1.5, method=method, warm_start=False)
         batch = ctrl.plan_batch(x0s[:N], S[:N])
         for i, plan in enumerate(batch):
             _assert_plan_equal(plan, ctrl.plan(x0s[i], S[i]))

@@ -1,0 +1,139 @@
+"""The warm start of `battery_adv_env.control.MPCController.plan` across calls.
+
+Sweeps, the env and the attacks call ``plan`` on a sequence of nearby problems
+(the next window, the same window with another forecast), whose active sets
+differ in a few entries at most. `WarmStart` keeps the active set of the last
+plan the fast solver accepted and starts the next solve from it
+(`battery_adv_env.control.qp.warm`: exact solves on the active set and
+primal-dual corrections of it). The result is kept only if it passes the same
+KKT test as a cold solve (residual <= 1e-8), which makes it the same unique
+optimum; otherwise the cold interior point method runs as if there had been no
+warm start. So a warm plan equals a cold one to rounding (the tests check 1e-9).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from battery_adv_env.control import qp
+from battery_adv_env.control.base import Plan
+
+__all__ = ["WARM_ROUNDS", "WarmStart", "kernel_plan"]
+
+#: Active-set rounds a warm start may take before the cold solve takes over.
+WARM_ROUNDS = 12
+
+
+def kernel_plan(arrays: tuple, scalars: tuple, status: str, solver: str, warm: bool) -> Plan:
+    """Build the `Plan` of a fast solve.
+
+    Args:
+        arrays: ``(u, x, lam, zul, zuu, zxl, zxu, g)`` (``x``, ``lam``, ``zxl``,
+            ``zxu`` with row 0 for ``x_0``).
+        scalars: ``(iterations, nuE, kkt, polished, J, violation)``.
+        status: the plan's status.
+        solver: ``info["solver"]``.
+        warm: ``info["warm_start"]``.
+    """
+    u, x, lam, zul, zuu, zxl, zxu, g = arrays
+    iters, nuE, kkt, polished, obj, viol = scalars
+    info = {
+        "solver": solver,
+        "iterations": int(iters),
+        "warm_start": warm,
+        "kkt_residual": float(kkt),
+        "violation": float(viol),
+        "polished": bool(polished),
+        "multipliers": {
+            "u_lower": zul,
+            "u_upper": zuu,
+            "x_lower": zxl[1:],
+            "x_upper": zxu[1:],
+            "costate": lam[1:],
+            "energy": float(nuE),
+            "energy_subgradient": g,
+        },
+    }
+    return Plan(u=u, x=x, status=status, objective=float(obj), info=info)
+
+
+class WarmStart:
+    """The active set of the previous accepted plan, and the warm solve from it.
+
+    Args:
+        kernel_args: the controller's fixed kernel arguments ``(A, B, C, Q2, R2,
+            ulo, uhi, xlo, xhi, E, kind, idx, sgn, h, esg, fixed)`` (shapes as in
+            `battery_adv_env.control.qp.solve_mpc`).
+        screen: ``(gain, limit)`` of
+            `battery_adv_env.system.InputDrivenSystem.safe_drive` for the horizon.
+    """
+
+    def __init__(self, kernel_args: tuple[Any, ...], screen: tuple[float, float]) -> None:
+        self._fdata, self._idata = qp.pack_problem(*kernel_args, screen)
+        T, m = kernel_args[5].shape
+        n, p = kernel_args[2].shape
+        self._dims = (T, n, m)
+        self._shape = (T, p)
+        self._state = qp.new_state(T, m, kernel_args[10].size)
+        self._valid = False
+        self._x0 = np.zeros(n)
+        self.hits = 0
+        self.misses = 0
+
+    def reset(self) -> None:
+        """Forget the stored active set (the next solve is cold)."""
+        self._valid = False
+
+    def try_plan(self, x0: Any, forecast: Any) -> Plan | None:
+        """The warm plan for raw ``plan`` arguments, or None (no state, unusual input, a miss).
+
+        Only C-ordered float64 forecasts of shape ``(T, p)`` (or ``(T,)`` when
+        ``p == 1``) and a float or float64 ``x0`` take this path; anything else
+        gets the controller's full validation. A returned plan is "optimal".
+        """
+        if not self._valid:
+            return None
+        x0v = self._x0
+        if isinstance(x0, float) and x0v.shape[0] == 1:
+            x0v[0] = x0
+        elif isinstance(x0, np.ndarray) and x0.dtype == np.float64 and x0.size == x0v.size:
+            x0v[:] = x0.reshape(-1)
+        else:
+            return None
+        if not (
+            isinstance(forecast, np.ndarray)
+            and forecast.dtype == np.float64
+            and forecast.flags.c_contiguous
+            and forecast.size == self._shape[0] * self._shape[1]
+            and (forecast.shape == self._shape or forecast.shape == self._shape[:1])
+        ):
+            return None
+        T, n, m = self._dims
+        buf = np.empty(qp.result_size(T, n, m))
+        code, rounds, nuE, kkt, obj, viol = qp.warm_solve(
+            self._fdata, self._idata, x0v, forecast.reshape(self._shape), *self._state,
+            WARM_ROUNDS, buf,
+        )  # fmt: skip
+        if code == qp.CODE_BAD_INPUT:
+            return None  # refused before the rounds: the full checks decide, the state is kept
+        if code != qp.CODE_OPTIMAL or not math.isfinite(obj):
+            self.misses += 1
+            self._valid = False
+            return None
+        self.hits += 1
+        u, g, zul, zuu, x, lam, zxl, zxu = qp.result_views(buf, T, n, m)
+        return kernel_plan(
+            (u, x, lam, zul, zuu, zxl, zxu, g), (rounds, nuE, kkt, True, obj, viol), "optimal",
+            "riccati-ipm", True,
+        )  # fmt: skip
+
+    def record(self, out: tuple) -> None:
+        """Store the active set of a cold solve's optimal result ``out`` (of ``solve_mpc``)."""
+        (_, _, u, x, lam, zul, zuu, zxl, zxu, nuE, *_rest) = out
+        qp.record_active_set(
+            self._fdata, self._idata, u, x, lam, zul, zuu, zxl, zxu, nuE, *self._state
+        )
+        self._valid = True

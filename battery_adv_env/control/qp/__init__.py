@@ -1,0 +1,92 @@
+"""The MPC solver: a structured QP solver on the Riccati recursion (numba).
+
+The problem (sparse, stage-wise form; ``J`` as in Eq. 2, so the Hessians are ``2Q`` and ``2R``)::
+
+    min  sum_{t=0..T} x_t' Q x_t + sum_{t<T} u_t' R u_t
+    s.t. x_{t+1} = A x_t + B u_t + c_t,   x_0 given,   c_t = C S_t
+         u_lo <= u_t <= u_hi,   x_lo <= x_t <= x_hi (t = 1..T),   sum_t ||u_t||_1 <= E
+
+One code path for every dimension, one concept per module:
+
+- `~battery_adv_env.control.qp.riccati`: the LQ problem by a Riccati recursion in
+  ``O(T (n + m)^3)``, with hand-made small Cholesky loops (`~.dense`) and
+  Joseph-form updates (accurate when barrier weights reach 1e12); a scalar
+  recursion for ``n = m = 1``. Input entries whose box is degenerate
+  (``u_lo == u_hi``) are fixed exactly.
+- `~battery_adv_env.control.qp.ipm`: a Mehrotra predictor-corrector primal-dual
+  interior point method (`solve_mpc`). All inequalities are one flat list of
+  "simple" rows ``g_j = sgn_j v_j - h_j <= 0`` on one input or state entry (plus,
+  for the energy budget, the epigraph rows ``+-u - tau <= 0`` of input entries whose
+  sign the box leaves open). The energy row couples all stages; it enters each
+  Newton system (`~.newton`) as a rank-one term handled by a Sherman-Morrison step.
+  The start is the LQ with unit weights on every row (as CVXOPT does), made
+  perfectly centred. A primal residual stalling for five iterations (infeasible
+  problems) ends the run with `CODE_FAILED`; the caller then lets the reference
+  solver decide.
+- `~battery_adv_env.control.qp.polish`: once the relative duality gap is below
+  ``polish_gap``, the active set is read off the iterate and the
+  equality-constrained QP on it is solved exactly: inputs at a bound or at zero
+  are fixed, active state rows and the energy row are coupling equalities handled
+  through a Schur complement of Riccati solves.
+- `~battery_adv_env.control.qp.active_set`: primal-dual active-set rounds correct
+  a wrong guess, and the same rounds started from a previous solution's active set
+  are the warm start (`~.warm`) that `MPCController.plan` uses across calls.
+- `~battery_adv_env.control.qp.kkt`: the scale-aware KKT residual that decides
+  every result's status (<= `KKT_OPTIMAL`), and the objective. A polished or
+  warm-started point is kept only if it passes it, so it is a certified KKT point.
+
+Every solve allocates its workspaces once (no allocation per stage or
+iteration), so the kernels are re-entrant. Multiplier conventions are those of
+`battery_adv_env.control.reference`.
+"""
+
+from battery_adv_env.control.qp.dense import chol, chol_solve
+from battery_adv_env.control.qp.ipm import solve_mpc
+from battery_adv_env.control.qp.kkt import kkt_measure, objective_violation
+from battery_adv_env.control.qp.polish import polish_solve
+from battery_adv_env.control.qp.riccati import riccati_factor, riccati_solve
+from battery_adv_env.control.qp.status import (
+    CODE_BAD_INPUT,
+    CODE_FAILED,
+    CODE_INACCURATE,
+    CODE_OPTIMAL,
+    KIND_EPI,
+    KIND_U,
+    KIND_X,
+    KKT_OPTIMAL,
+    default_options,
+)
+from battery_adv_env.control.qp.warm import (
+    new_state,
+    pack_problem,
+    record_active_set,
+    result_size,
+    result_views,
+    warm_solve,
+)
+
+__all__ = [
+    "CODE_BAD_INPUT",
+    "CODE_FAILED",
+    "CODE_INACCURATE",
+    "CODE_OPTIMAL",
+    "KIND_EPI",
+    "KIND_U",
+    "KIND_X",
+    "KKT_OPTIMAL",
+    "chol",
+    "chol_solve",
+    "default_options",
+    "kkt_measure",
+    "new_state",
+    "objective_violation",
+    "pack_problem",
+    "polish_solve",
+    "record_active_set",
+    "result_size",
+    "result_views",
+    "riccati_factor",
+    "riccati_solve",
+    "solve_mpc",
+    "warm_solve",
+]

@@ -1,0 +1,202 @@
+"""Polish step of the MPC solver: the equality-constrained QP on an active set, solved exactly.
+
+Inputs at a bound or at zero are fixed; active state rows and the energy row are
+coupling equalities handled through a Schur complement of Riccati solves.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from battery_adv_env.control.qp.dense import chol, chol_solve
+from battery_adv_env.control.qp.riccati import riccati_factor, riccati_solve
+
+__all__ = ["polish_solve"]
+
+
+@njit(cache=True, error_model="numpy")
+def _fixed_values(ucode, ulo, uhi):
+    """The value of each fixed input entry (0 where free or held at zero)."""
+    T, m = ucode.shape
+    ufix = np.zeros((T, m))
+    for t in range(T):
+        for i in range(m):
+            cd = ucode[t, i]
+            if cd == 1 or cd == 4:
+                ufix[t, i] = ulo[t, i]
+            elif cd == 2:
+                ufix[t, i] = uhi[t, i]
+    return ufix
+
+
+@njit(cache=True, error_model="numpy")
+def _coupling_solves(A, B, R2, wu, fixed, fac, gsign, has_row_E, row_idx, T, n, m):
+    """The response ``(U_j, X_j, L_j)`` of the LQ to a unit multiplier on each coupling row."""
+    P, Huu, Lc, Kg, Acl, pv, kv = fac
+    nrow = row_idx.shape[0] + (1 if has_row_E else 0)
+    off = 1 if has_row_E else 0
+    Uj = np.empty((nrow, T, m))
+    Xj = np.empty((nrow, T + 1, n))
+    Lj = np.zeros((nrow, T + 1, n))
+    zero_e = np.zeros((T, n))
+    zero_x = np.zeros(n)
+    zero_u = np.zeros((T, m))
+    qx = np.zeros((T + 1, n))
+    qu = np.zeros((T, m))
+    qxf = qx.reshape(-1)
+    for r in range(nrow):
+        if has_row_E and r == 0:
+            for t in range(T):
+                for i in range(m):
+                    qu[t, i] = 0.0 if fixed[t, i] else gsign[t, i]
+        else:
+            qu[:, :] = 0.0
+            qxf[row_idx[r - off]] = 1.0
+        riccati_solve(
+            A, B, R2, wu, fixed, zero_u, P, Huu, Lc, Kg, Acl, qx, qu, zero_e, zero_x, pv, kv,
+            Xj[r], Uj[r], Lj[r],
+        )  # fmt: skip
+        if not (has_row_E and r == 0):
+            qxf[row_idx[r - off]] = 0.0
+    return Uj, Xj, Lj
+
+
+@njit(cache=True, error_model="numpy")
+def _coupling_multipliers(u, x, fixed, gsign, has_row_E, dE, row_idx, row_h, Uj, Xj):
+    """Solve the Schur complement ``Sc nu = rhs`` of the coupling rows; ``(ok, nu)``."""
+    T, m = u.shape
+    nrow = Uj.shape[0]
+    off = 1 if has_row_E else 0
+    Sc = np.empty((nrow, nrow))  # Sc[i, j] = D_i v_j (negative definite), rhs = d - D v0
+    rhs = np.empty(nrow)
+    xf = x.reshape(-1)
+    for r in range(nrow):
+        if has_row_E and r == 0:
+            acc = 0.0
+            for t in range(T):
+                for i in range(m):
+                    if not fixed[t, i]:
+                        acc += gsign[t, i] * u[t, i]
+            rhs[r] = acc - dE
+            for q in range(nrow):
+                acc = 0.0
+                for t in range(T):
+                    for i in range(m):
+                        if not fixed[t, i]:
+                            acc += gsign[t, i] * Uj[q, t, i]
+                Sc[r, q] = -acc
+        else:
+            ri = row_idx[r - off]
+            rhs[r] = xf[ri] - row_h[r - off]
+            for q in range(nrow):
+                Sc[r, q] = -Xj[q].reshape(-1)[ri]
+    for r in range(nrow):  # symmetrise (exact symmetry holds in exact arithmetic)
+        for q in range(r):
+            avg = 0.5 * (Sc[r, q] + Sc[q, r])
+            Sc[r, q] = avg
+            Sc[q, r] = avg
+    if not chol(Sc, nrow):
+        return False, rhs
+    chol_solve(Sc, rhs, nrow)
+    return True, rhs
+
+
+@njit(cache=True, error_model="numpy")
+def _box_multipliers(B, R2, ulo, uhi, ucode, gsign, ufix, has_row_E, u, lam, nuE, zul, zuu, g):
+    """Box multipliers and the energy subgradient of the fixed entries, from input stationarity."""
+    T, m = u.shape
+    n = B.shape[0]
+    for t in range(T):
+        for i in range(m):
+            rho = 0.0
+            for j in range(m):
+                rho += R2[i, j] * u[t, j]
+            for j in range(n):
+                rho += B[j, i] * lam[t + 1, j]
+            cd = ucode[t, i]
+            if cd == 0:
+                g[t, i] = gsign[t, i] if has_row_E else (1.0 if u[t, i] >= 0.0 else -1.0)
+                continue
+            v = ufix[t, i]
+            if v != 0.0:
+                gi = 1.0 if v > 0.0 else -1.0
+            else:
+                gi = 0.0
+                if nuE > 0.0:
+                    gi = min(1.0, max(-1.0, -rho / nuE))
+            rem = rho + nuE * gi
+            g[t, i] = gi
+            if cd == 1 or (cd == 4 and rem >= 0.0):
+                zul[t, i] = rem
+            elif cd == 2 or cd == 4:
+                zuu[t, i] = -rem
+            elif cd == 3 and rem != 0.0:
+                # a zero entry strictly inside the box carries no box multiplier; the
+                # remainder (nonzero only for a wrong active set) is left to the KKT check
+                if rem > 0.0 and ulo[t, i] == 0.0:
+                    zul[t, i] = rem
+                elif rem < 0.0 and uhi[t, i] == 0.0:
+                    zuu[t, i] = -rem
+
+
+@njit(cache=True, error_model="numpy")
+def polish_solve(
+    A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, energy_row, row_idx, row_sgn, row_h
+):
+    """Solve the QP with inputs fixed by ``ucode`` and the given coupling equalities.
+
+    ``ucode`` ``(T, m)``: 0 free, 1 at ``ulo``, 2 at ``uhi``, 3 fixed at zero,
+    4 fixed (``ulo == uhi``). ``gsign`` ``(T, m)``: sign of each free entry in the
+    energy row (used if ``energy_row``). State rows: ``x.flat[row_idx] == row_h``
+    (flat index into the ``(T+1, n)`` states); ``row_sgn`` tells a lower (-1) from an
+    upper (+1) bound.
+
+    Returns ``(ok, u, x, lam, zul, zuu, zxl, zxu, nuE, g)``; ``ok`` is False if a
+    factorisation failed (degenerate active set).
+    """
+    T, m = ulo.shape
+    n = A.shape[0]
+    fixed = ucode != 0
+    ufix = _fixed_values(ucode, ulo, uhi)
+    fac = (np.empty((T + 1, n, n)), np.empty((T, m, m)), np.empty((T, m, m)),
+           np.empty((T, m, n)), np.empty((T, n, n)), np.empty((T + 1, n)),
+           np.empty((T, m)))  # fmt: skip
+    P, Huu, Lc, Kg, Acl, pv, kv = fac
+    wx, wu = np.zeros((T + 1, n)), np.zeros((T, m))
+    u, x, lam = np.empty((T, m)), np.empty((T + 1, n)), np.zeros((T + 1, n))
+    zul, zuu, g = np.zeros((T, m)), np.zeros((T, m)), np.zeros((T, m))
+    zxl, zxu = np.zeros((T + 1, n)), np.zeros((T + 1, n))
+    nuE = 0.0
+    if not riccati_factor(A, B, Q2, R2, wx, wu, fixed, P, Huu, Lc, Kg, Acl):
+        return (False, u, x, lam, zul, zuu, zxl, zxu, nuE, g)
+    riccati_solve(A, B, R2, wu, fixed, ufix, P, Huu, Lc, Kg, Acl, np.zeros((T + 1, n)),
+                  np.zeros((T, m)), c, x0, pv, kv, x, u, lam)  # fmt: skip
+    has_row_E = False
+    dE = E
+    if energy_row:
+        for t in range(T):
+            for i in range(m):
+                if fixed[t, i]:
+                    dE -= abs(ufix[t, i])
+                else:
+                    has_row_E = True
+    if row_idx.shape[0] + (1 if has_row_E else 0) > 0:
+        Uj, Xj, Lj = _coupling_solves(A, B, R2, wu, fixed, fac, gsign, has_row_E, row_idx, T, n, m)
+        ok, nus = _coupling_multipliers(u, x, fixed, gsign, has_row_E, dE, row_idx, row_h, Uj, Xj)
+        if not ok:
+            return (False, u, x, lam, zul, zuu, zxl, zxu, nuE, g)
+        off = 1 if has_row_E else 0
+        for r in range(nus.shape[0]):
+            nu = nus[r]
+            u += nu * Uj[r]
+            x += nu * Xj[r]
+            lam += nu * Lj[r]
+            if r < off:
+                nuE = nu
+            elif row_sgn[r - off] > 0:
+                zxu.reshape(-1)[row_idx[r - off]] = nu
+            else:
+                zxl.reshape(-1)[row_idx[r - off]] = -nu
+    _box_multipliers(B, R2, ulo, uhi, ucode, gsign, ufix, has_row_E, u, lam, nuE, zul, zuu, g)
+    return (True, u, x, lam, zul, zuu, zxl, zxu, nuE, g)
