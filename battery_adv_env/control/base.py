@@ -47,6 +47,26 @@ class Plan:
         """Number of planned steps ``T``."""
         return int(self.u.shape[0])
 
+    @classmethod
+    def from_kernel(
+        cls, u: np.ndarray, x: np.ndarray, status: str, objective: float, info: dict[str, Any]
+    ) -> Plan:
+        """Build a plan from a solver kernel's checked outputs, skipping the dataclass init.
+
+        The same object as ``Plan(u, x, status, objective, info)`` (frozen as well);
+        a frozen dataclass sets each field through ``object.__setattr__``, which
+        costs microseconds a warm-started plan cannot spare.
+
+        Example:
+            >>> import numpy as np
+            >>> p = Plan.from_kernel(np.zeros((2, 1)), np.zeros((3, 1)), "optimal", 0.0, {})
+            >>> type(p).__name__, p.status, p.horizon
+            ('Plan', 'optimal', 2)
+        """
+        plan = cls.__new__(cls)
+        plan.__dict__.update(u=u, x=x, status=status, objective=objective, info=info)
+        return plan
+
 
 class Controller(ABC):
     """Base class: plans on a forecast; `act` turns it into an env policy.

@@ -14,6 +14,7 @@ warm start. So a warm plan equals a cold one to rounding (the tests check 1e-9).
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator, Mapping
 from typing import Any
 
 import numpy as np
@@ -21,7 +22,7 @@ import numpy as np
 from battery_adv_env.control import qp
 from battery_adv_env.control.base import Plan
 
-__all__ = ["WARM_ROUNDS", "WarmStart", "kernel_plan"]
+__all__ = ["WARM_ROUNDS", "KernelMultipliers", "WarmStart", "kernel_plan"]
 
 #: Active-set rounds a warm start may take before the cold solve takes over.
 WARM_ROUNDS = 12
@@ -31,8 +32,8 @@ def kernel_plan(arrays: tuple, scalars: tuple, status: str, solver: str, warm: b
     """Build the `Plan` of a fast solve.
 
     Args:
-        arrays: ``(u, x, lam, zul, zuu, zxl, zxu, g)`` (``x``, ``lam``, ``zxl``,
-            ``zxu`` with row 0 for ``x_0``).
+        arrays: ``(u, x, lam, zul, zuu, zxl, zxu, g)``; ``x`` has a row for
+            ``x_0``, ``lam``, ``zxl`` and ``zxu`` only rows for ``x_1 .. x_T``.
         scalars: ``(iterations, nuE, kkt, polished, J, violation)``.
         status: the plan's status.
         solver: ``info["solver"]``.
@@ -50,14 +51,57 @@ def kernel_plan(arrays: tuple, scalars: tuple, status: str, solver: str, warm: b
         "multipliers": {
             "u_lower": zul,
             "u_upper": zuu,
-            "x_lower": zxl[1:],
-            "x_upper": zxu[1:],
-            "costate": lam[1:],
+            "x_lower": zxl,
+            "x_upper": zxu,
+            "costate": lam,
             "energy": float(nuE),
             "energy_subgradient": g,
         },
     }
     return Plan(u=u, x=x, status=status, objective=float(obj), info=info)
+
+
+class KernelMultipliers(Mapping):
+    """``info["multipliers"]`` of a warm plan: the mapping of `kernel_plan`, built on access.
+
+    A warm plan is returned in tens of microseconds; its seven multiplier arrays
+    are views of the kernel's result buffer, made the first time they are read
+    (the same array on every read), so a caller that never looks pays nothing.
+    Keys and shapes as in `MPCController`'s ``info["multipliers"]``.
+    """
+
+    _KEYS = ("u_lower", "u_upper", "x_lower", "x_upper", "costate", "energy", "energy_subgradient")
+
+    def __init__(self, buf: np.ndarray, dims: tuple[int, int, int], energy: float) -> None:
+        self._buf, self._dims, self._energy = buf, dims, float(energy)
+        self._made: dict[str, Any] | None = None
+
+    def _arrays(self) -> dict[str, Any]:
+        if self._made is None:
+            T, n, m = self._dims
+            _u, g, zul, zuu, _x, lam, zxl, zxu = qp.result_views(self._buf, T, n, m)
+            self._made = {
+                "u_lower": zul,
+                "u_upper": zuu,
+                "x_lower": zxl,
+                "x_upper": zxu,
+                "costate": lam,
+                "energy": self._energy,
+                "energy_subgradient": g,
+            }
+        return self._made
+
+    def __getitem__(self, key: str) -> Any:
+        return self._arrays()[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._KEYS)
+
+    def __len__(self) -> int:
+        return len(self._KEYS)
+
+    def __repr__(self) -> str:
+        return repr(self._arrays())
 
 
 class WarmStart:
@@ -76,8 +120,9 @@ class WarmStart:
         T, m = kernel_args[5].shape
         n, p = kernel_args[2].shape
         self._dims = (T, n, m)
+        self._size = qp.result_size(T, n, m)
         self._shape = (T, p)
-        self._state = qp.new_state(T, m, kernel_args[10].size)
+        self._state = qp.new_state(T, n, m, kernel_args[10].size)
         self._valid = False
         self._x0 = np.zeros(n)
         self.hits = 0
@@ -112,7 +157,7 @@ class WarmStart:
         ):
             return None
         T, n, m = self._dims
-        buf = np.empty(qp.result_size(T, n, m))
+        buf = np.empty(self._size)
         code, rounds, nuE, kkt, obj, viol = qp.warm_solve(
             self._fdata, self._idata, x0v, forecast.reshape(self._shape), *self._state,
             WARM_ROUNDS, buf,
@@ -124,16 +169,24 @@ class WarmStart:
             self._valid = False
             return None
         self.hits += 1
-        u, g, zul, zuu, x, lam, zxl, zxu = qp.result_views(buf, T, n, m)
-        return kernel_plan(
-            (u, x, lam, zul, zuu, zxl, zxu, g), (rounds, nuE, kkt, True, obj, viol), "optimal",
-            "riccati-ipm", True,
-        )  # fmt: skip
+        k = T * m
+        info = {
+            "solver": "riccati-ipm",
+            "iterations": rounds,
+            "warm_start": True,
+            "kkt_residual": kkt,
+            "violation": viol,
+            "polished": True,
+            "multipliers": KernelMultipliers(buf, self._dims, nuE),
+        }
+        u, x = buf[:k].reshape(T, m), buf[4 * k : 4 * k + (T + 1) * n].reshape(T + 1, n)
+        return Plan.from_kernel(u, x, "optimal", obj, info)
 
     def record(self, out: tuple) -> None:
         """Store the active set of a cold solve's optimal result ``out`` (of ``solve_mpc``)."""
         (_, _, u, x, lam, zul, zuu, zxl, zxu, nuE, *_rest) = out
+        state_i, state_f, _cache = self._state
         qp.record_active_set(
-            self._fdata, self._idata, u, x, lam, zul, zuu, zxl, zxu, nuE, *self._state
+            self._fdata, self._idata, u, x, lam, zul, zuu, zxl, zxu, nuE, state_i, state_f
         )
         self._valid = True

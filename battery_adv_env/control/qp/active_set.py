@@ -24,10 +24,10 @@ import numpy as np
 from numba import njit
 
 from battery_adv_env.control.qp.kkt import input_stationarity
-from battery_adv_env.control.qp.polish import polish_solve
+from battery_adv_env.control.qp.polish import polish_on, polish_solve, polish_workspace
 from battery_adv_env.control.qp.status import KIND_U, KIND_X
 
-__all__ = ["active_set_rounds", "polish_from_iterate"]
+__all__ = ["active_set_rounds", "active_set_rounds_on", "polish_from_iterate"]
 
 
 @njit(cache=True, error_model="numpy")
@@ -153,14 +153,39 @@ def active_set_rounds(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn, h
     primal-dual feasible point was reached (its input stationarity within
     ``stat_tol``).
     """
+    fac, coup = polish_workspace(0, A.shape[0], B.shape[1], 0)
+    res = active_set_rounds_on(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn, h, epi,
+                               ucode, gsign, xact, e_act, tol_p, tol_d, max_rounds, stat_tol,
+                               fac, coup, False, False)  # fmt: skip
+    return res[:12]
+
+
+@njit(cache=True, error_model="numpy")
+def active_set_rounds_on(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn, h, epi,
+                         ucode, gsign, xact, e_act, tol_p, tol_d, max_rounds, stat_tol,
+                         fac, coup, use_cache, valid):  # fmt: skip
+    """`active_set_rounds` that keeps the factorisation in a workspace across calls.
+
+    With ``use_cache``, rounds without active state rows factor into ``(fac,
+    coup)`` (of `battery_adv_env.control.qp.polish.polish_workspace`, one coupling
+    row); ``valid`` says that the workspace already holds the factor of the
+    active set passed in. The result gains a last element: whether the workspace
+    holds the factor of the returned active set.
+    """
     for rnd in range(max_rounds):
         row_idx, row_sgn, row_h = _state_rows(kind, idx, sgn, h, xact)
-        res = polish_solve(
-            A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, e_act, row_idx, row_sgn, row_h
-        )
+        if use_cache and row_idx.shape[0] == 0:
+            res = polish_on(A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, e_act, row_idx,
+                            row_sgn, row_h, fac, coup, valid)  # fmt: skip
+            valid = res[0]
+        else:
+            res = polish_solve(
+                A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, e_act, row_idx, row_sgn, row_h
+            )
+            valid = False
         ok, pu, px, plam, zul, zuu, zxl, zxu, nuE, g = res
         if not ok:
-            return (False, pu, px, plam, zul, zuu, zxl, zxu, nuE, g, rnd + 1, e_act)
+            return (False, pu, px, plam, zul, zuu, zxl, zxu, nuE, g, rnd + 1, e_act, False)
         changed, l1 = _update_inputs(
             B, R2, ulo, uhi, ucode, gsign, e_act, pu, plam, zul, zuu, nuE, tol_p, tol_d
         )
@@ -169,14 +194,15 @@ def active_set_rounds(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn, h
                 E, epi, ucode, gsign, e_act, pu, l1, nuE, tol_p, tol_d, changed
             )
             if hopeless:
-                return (False, pu, px, plam, zul, zuu, zxl, zxu, nuE, g, rnd + 1, e_act)
+                return (False, pu, px, plam, zul, zuu, zxl, zxu, nuE, g, rnd + 1, e_act, False)
             changed = changed or switched
         if _update_states(kind, idx, sgn, h, xact, px, zxl, zxu, tol_p, tol_d):
             changed = True
         if not changed:
             ok = input_stationarity(B, R2, pu, plam, zul, zuu, nuE, g) <= stat_tol
-            return (ok, pu, px, plam, zul, zuu, zxl, zxu, nuE, g, rnd + 1, e_act)
-    return (False, pu, px, plam, zul, zuu, zxl, zxu, nuE, g, max_rounds, e_act)
+            return (ok, pu, px, plam, zul, zuu, zxl, zxu, nuE, g, rnd + 1, e_act, valid)
+        valid = False
+    return (False, pu, px, plam, zul, zuu, zxl, zxu, nuE, g, max_rounds, e_act, False)
 
 
 @njit(cache=True, error_model="numpy")

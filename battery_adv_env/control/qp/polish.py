@@ -12,7 +12,7 @@ from numba import njit
 from battery_adv_env.control.qp.dense import chol, chol_solve
 from battery_adv_env.control.qp.riccati import riccati_factor, riccati_solve
 
-__all__ = ["polish_solve"]
+__all__ = ["polish_on", "polish_solve", "polish_workspace"]
 
 
 @njit(cache=True, error_model="numpy")
@@ -31,22 +31,21 @@ def _fixed_values(ucode, ulo, uhi):
 
 
 @njit(cache=True, error_model="numpy")
-def _coupling_solves(A, B, R2, wu, fixed, fac, gsign, has_row_E, row_idx, T, n, m):
-    """The response ``(U_j, X_j, L_j)`` of the LQ to a unit multiplier on each coupling row."""
+def _coupling_solves(A, B, R2, wu, fixed, fac, gsign, has_row_E, row_idx, coup):
+    """Fill ``coup = (U_j, X_j, L_j)``: the LQ's response to a unit multiplier on each row."""
     P, Huu, Lc, Kg, Acl, pv, kv = fac
-    nrow = row_idx.shape[0] + (1 if has_row_E else 0)
+    Uj, Xj, Lj = coup
+    T, m = wu.shape
+    n = A.shape[0]
     off = 1 if has_row_E else 0
-    Uj = np.empty((nrow, T, m))
-    Xj = np.empty((nrow, T + 1, n))
-    Lj = np.zeros((nrow, T + 1, n))
     zero_e = np.zeros((T, n))
     zero_x = np.zeros(n)
     zero_u = np.zeros((T, m))
     qx = np.zeros((T + 1, n))
     qu = np.zeros((T, m))
     qxf = qx.reshape(-1)
-    for r in range(nrow):
-        if has_row_E and r == 0:
+    for r in range(row_idx.shape[0] + off):
+        if r < off:
             for t in range(T):
                 for i in range(m):
                     qu[t, i] = 0.0 if fixed[t, i] else gsign[t, i]
@@ -57,17 +56,16 @@ def _coupling_solves(A, B, R2, wu, fixed, fac, gsign, has_row_E, row_idx, T, n, 
             A, B, R2, wu, fixed, zero_u, P, Huu, Lc, Kg, Acl, qx, qu, zero_e, zero_x, pv, kv,
             Xj[r], Uj[r], Lj[r],
         )  # fmt: skip
-        if not (has_row_E and r == 0):
+        if r >= off:
             qxf[row_idx[r - off]] = 0.0
-    return Uj, Xj, Lj
 
 
 @njit(cache=True, error_model="numpy")
 def _coupling_multipliers(u, x, fixed, gsign, has_row_E, dE, row_idx, row_h, Uj, Xj):
     """Solve the Schur complement ``Sc nu = rhs`` of the coupling rows; ``(ok, nu)``."""
     T, m = u.shape
-    nrow = Uj.shape[0]
     off = 1 if has_row_E else 0
+    nrow = row_idx.shape[0] + off
     Sc = np.empty((nrow, nrow))  # Sc[i, j] = D_i v_j (negative definite), rhs = d - D v0
     rhs = np.empty(nrow)
     xf = x.reshape(-1)
@@ -141,6 +139,16 @@ def _box_multipliers(B, R2, ulo, uhi, ucode, gsign, ufix, has_row_E, u, lam, nuE
 
 
 @njit(cache=True, error_model="numpy")
+def polish_workspace(T, n, m, nrow):
+    """Arrays for `polish_on`: the factor ``(P, Huu, Lc, Kg, Acl, pv, kv)``, ``nrow`` responses."""
+    fac = (np.empty((T + 1, n, n)), np.empty((T, m, m)), np.empty((T, m, m)),
+           np.empty((T, m, n)), np.empty((T, n, n)), np.empty((T + 1, n)),
+           np.empty((T, m)))  # fmt: skip
+    coup = (np.empty((nrow, T, m)), np.empty((nrow, T + 1, n)), np.zeros((nrow, T + 1, n)))
+    return fac, coup
+
+
+@njit(cache=True, error_model="numpy")
 def polish_solve(
     A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, energy_row, row_idx, row_sgn, row_h
 ):
@@ -156,19 +164,31 @@ def polish_solve(
     factorisation failed (degenerate active set).
     """
     T, m = ulo.shape
+    fac, coup = polish_workspace(T, A.shape[0], m, row_idx.shape[0] + (1 if energy_row else 0))
+    return polish_on(A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, energy_row, row_idx,
+                     row_sgn, row_h, fac, coup, False)  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def polish_on(A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, energy_row, row_idx, row_sgn,
+              row_h, fac, coup, factored):  # fmt: skip
+    """`polish_solve` on the workspace of `polish_workspace`.
+
+    With ``factored`` the workspace already holds the factor and the responses of
+    this active set (the same ``ucode``, ``gsign`` and rows), so only the
+    right-hand side is solved; otherwise both are computed into it.
+    """
+    T, m = ulo.shape
     n = A.shape[0]
     fixed = ucode != 0
     ufix = _fixed_values(ucode, ulo, uhi)
-    fac = (np.empty((T + 1, n, n)), np.empty((T, m, m)), np.empty((T, m, m)),
-           np.empty((T, m, n)), np.empty((T, n, n)), np.empty((T + 1, n)),
-           np.empty((T, m)))  # fmt: skip
     P, Huu, Lc, Kg, Acl, pv, kv = fac
     wx, wu = np.zeros((T + 1, n)), np.zeros((T, m))
     u, x, lam = np.empty((T, m)), np.empty((T + 1, n)), np.zeros((T + 1, n))
     zul, zuu, g = np.zeros((T, m)), np.zeros((T, m)), np.zeros((T, m))
     zxl, zxu = np.zeros((T + 1, n)), np.zeros((T + 1, n))
     nuE = 0.0
-    if not riccati_factor(A, B, Q2, R2, wx, wu, fixed, P, Huu, Lc, Kg, Acl):
+    if not factored and not riccati_factor(A, B, Q2, R2, wx, wu, fixed, P, Huu, Lc, Kg, Acl):
         return (False, u, x, lam, zul, zuu, zxl, zxu, nuE, g)
     riccati_solve(A, B, R2, wu, fixed, ufix, P, Huu, Lc, Kg, Acl, np.zeros((T + 1, n)),
                   np.zeros((T, m)), c, x0, pv, kv, x, u, lam)  # fmt: skip
@@ -182,7 +202,9 @@ def polish_solve(
                 else:
                     has_row_E = True
     if row_idx.shape[0] + (1 if has_row_E else 0) > 0:
-        Uj, Xj, Lj = _coupling_solves(A, B, R2, wu, fixed, fac, gsign, has_row_E, row_idx, T, n, m)
+        if not factored:
+            _coupling_solves(A, B, R2, wu, fixed, fac, gsign, has_row_E, row_idx, coup)
+        Uj, Xj, Lj = coup
         ok, nus = _coupling_multipliers(u, x, fixed, gsign, has_row_E, dE, row_idx, row_h, Uj, Xj)
         if not ok:
             return (False, u, x, lam, zul, zuu, zxl, zxu, nuE, g)

@@ -18,8 +18,11 @@ Layouts (row-major, shapes as in `battery_adv_env.control.qp.ipm.solve_mpc`):
 ``idata = [T, n, m, p, nc, kind (nc), idx (nc), fixed (T m)]``, ``fdata = [E,
 gain, limit, A, B, C, Q2, R2, ulo, uhi, xlo, xhi, sgn (nc), h (nc), esg]``;
 state ``state_i = [ucode (T m), xact (nc)]``, ``state_f = [gsign (T m), energy
-row binds, tol_p, tol_d]``; result buffer ``[u, g, zul, zuu (T m each), x, lam,
-zxl, zxu ((T + 1) n each)]``.
+row binds, tol_p, tol_d, the factor cache holds this active set]`` and the factor
+cache ``[P, Huu, Lc, Kg, Acl, pv, kv, U_E, X_E, L_E]`` (`new_state`; the factor of
+the last active set without active state rows, and its energy-row response);
+result buffer ``[u, g, zul, zuu (T m each), x ((T + 1) n), lam, zxl, zxu (T n
+each, for x_1 .. x_T)]``.
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ import math
 import numpy as np
 from numba import njit
 
-from battery_adv_env.control.qp.active_set import active_set_rounds
+from battery_adv_env.control.qp.active_set import active_set_rounds_on
 from battery_adv_env.control.qp.kkt import kkt_measure, objective_violation
 from battery_adv_env.control.qp.result import epigraph_entries, forcing_term
 from battery_adv_env.control.qp.status import (
@@ -81,20 +84,44 @@ def pack_problem(
 
 def result_size(T: int, n: int, m: int) -> int:
     """Length of the result buffer of `warm_solve`."""
-    return 4 * T * m + 4 * (T + 1) * n
+    return 4 * T * m + (T + 1) * n + 3 * T * n
 
 
-def new_state(T: int, m: int, nc: int) -> tuple[np.ndarray, np.ndarray]:
-    """Empty active-set state arrays ``(state_i, state_f)`` for `record_active_set`."""
-    return np.zeros(T * m + nc, dtype=np.int64), np.zeros(T * m + 3)
+def new_state(T: int, n: int, m: int, nc: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Empty state arrays ``(state_i, state_f, cache)`` for `record_active_set` / `warm_solve`."""
+    size = (T + 1) * n * n + 2 * T * m * m + T * m * n + T * n * n + (T + 1) * n + T * m
+    size += T * m + 2 * (T + 1) * n
+    return np.zeros(T * m + nc, dtype=np.int64), np.zeros(T * m + 4), np.zeros(size)
+
+
+@njit(cache=True, error_model="numpy")
+def _cache_views(cache, T, n, m):
+    """The factor workspace ``(fac, coup)`` (as `polish_workspace` makes) inside ``cache``."""
+    shapes = ((T + 1) * n * n, T * m * m, T * m * m, T * m * n, T * n * n, (T + 1) * n, T * m,
+              T * m, (T + 1) * n, (T + 1) * n)  # fmt: skip
+    o = np.empty(len(shapes) + 1, dtype=np.int64)
+    o[0] = 0
+    for i in range(len(shapes)):
+        o[i + 1] = o[i] + shapes[i]
+    fac = (cache[o[0] : o[1]].reshape((T + 1, n, n)), cache[o[1] : o[2]].reshape((T, m, m)),
+           cache[o[2] : o[3]].reshape((T, m, m)), cache[o[3] : o[4]].reshape((T, m, n)),
+           cache[o[4] : o[5]].reshape((T, n, n)), cache[o[5] : o[6]].reshape((T + 1, n)),
+           cache[o[6] : o[7]].reshape((T, m)))  # fmt: skip
+    coup = (cache[o[7] : o[8]].reshape((1, T, m)), cache[o[8] : o[9]].reshape((1, T + 1, n)),
+            cache[o[9] : o[10]].reshape((1, T + 1, n)))  # fmt: skip
+    return fac, coup
 
 
 def result_views(buf: np.ndarray, T: int, n: int, m: int) -> tuple[np.ndarray, ...]:
-    """Views ``(u, g, zul, zuu, x, lam, zxl, zxu)`` of a result buffer (no copies)."""
-    k = 4 * T * m
+    """Views ``(u, g, zul, zuu, x, lam, zxl, zxu)`` of a result buffer (no copies).
+
+    ``x`` has shape ``(T + 1, n)``; ``lam``, ``zxl`` and ``zxu`` have shape ``(T, n)``
+    (rows for ``x_1 .. x_T``).
+    """
+    k, s = 4 * T * m, (T + 1) * n
     u, g, zul, zuu = buf[:k].reshape(4, T, m)
-    x, lam, zxl, zxu = buf[k:].reshape(4, T + 1, n)
-    return u, g, zul, zuu, x, lam, zxl, zxu
+    lam, zxl, zxu = buf[k + s :].reshape(3, T, n)
+    return u, g, zul, zuu, buf[k : k + s].reshape(T + 1, n), lam, zxl, zxu
 
 
 @njit(cache=True, error_model="numpy")
@@ -186,10 +213,11 @@ def record_active_set(fdata, idata, u, x, lam, zul, zuu, zxl, zxu, nuE, state_i,
     state_f[T * m] = 1.0 if e_act else 0.0
     state_f[T * m + 1] = tol
     state_f[T * m + 2] = 1e-9 * gs
+    state_f[T * m + 3] = 0.0  # the factor cache is not of this active set
 
 
 @njit(cache=True, error_model="numpy")
-def warm_solve(fdata, idata, x0, S, state_i, state_f, max_rounds, buf):
+def warm_solve(fdata, idata, x0, S, state_i, state_f, cache, max_rounds, buf):
     """Solve from the stored active set (updated in place); fill ``buf`` (see the layouts).
 
     Returns ``(code, rounds, nuE, kkt, J, violation)``. ``code`` is
@@ -206,20 +234,23 @@ def warm_solve(fdata, idata, x0, S, state_i, state_f, max_rounds, buf):
     ucode = state_i[: T * m].reshape((T, m))
     gsign = state_f[: T * m].reshape((T, m))
     xact = state_i[T * m : T * m + nc] != 0
-    res = active_set_rounds(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn, h, epi,
-                            ucode, gsign, xact, state_f[T * m] != 0.0, state_f[T * m + 1],
-                            state_f[T * m + 2], max_rounds, state_f[T * m + 2])  # fmt: skip
-    ok, u, _x, lam, zul, zuu, zxl, zxu, nuE, g, rounds, e_act = res
+    fac, coup = _cache_views(cache, T, n, m)
+    res = active_set_rounds_on(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn, h, epi,
+                               ucode, gsign, xact, state_f[T * m] != 0.0, state_f[T * m + 1],
+                               state_f[T * m + 2], max_rounds, state_f[T * m + 2], fac, coup,
+                               True, state_f[T * m + 3] != 0.0)  # fmt: skip
+    ok, u, _x, lam, zul, zuu, zxl, zxu, nuE, g, rounds, e_act, cached = res
     state_f[T * m] = 1.0 if e_act else 0.0
+    state_f[T * m + 3] = 1.0 if (ok and cached) else 0.0
     for j in range(nc):
         state_i[T * m + j] = 1 if xact[j] else 0
     if not ok:
         return CODE_FAILED, rounds, nuE, np.inf, np.inf, np.inf
-    k, s = T * m, (T + 1) * n
+    k, s, r = T * m, (T + 1) * n, T * n
     for q, arr in enumerate((u, g, zul, zuu)):
         buf[q * k : (q + 1) * k] = arr.reshape(-1)
     for q, arr in enumerate((lam, zxl, zxu)):
-        buf[4 * k + (q + 1) * s : 4 * k + (q + 2) * s] = arr.reshape(-1)
+        buf[4 * k + s + q * r : 4 * k + s + (q + 1) * r] = arr[1:].reshape(-1)
     x = buf[4 * k : 4 * k + s].reshape((T + 1, n))
     kkt = kkt_measure(A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, u, lam, zul, zuu, zxl, zxu,
                       nuE, g, x)  # fmt: skip

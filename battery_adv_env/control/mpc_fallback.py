@@ -1,0 +1,104 @@
+"""Fallbacks of `battery_adv_env.control.MPCController`: the reference solver, least violation.
+
+When the fast solver does not return an optimal plan, `MPCFallbacks` lets the
+reference solver (cvxpy + Clarabel) decide; an infeasible problem gets the
+least-violation plan, and when every solver fails the unconstrained plan clipped
+into the box is returned as "inaccurate". A mixin of `MPCController` (it uses the
+controller's kernel arrays and reference problem).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from battery_adv_env.control import qp
+from battery_adv_env.control.base import Plan
+
+__all__ = ["REFERENCE_KKT_TOL", "MPCFallbacks"]
+
+#: KKT residual below which a Clarabel solution (reported optimal by Clarabel) is "optimal".
+REFERENCE_KKT_TOL = 1e-6
+
+
+class MPCFallbacks:
+    """Fallback plans of `MPCController` (a mixin: see the module docstring)."""
+
+    def _plan_reference(self, x0: np.ndarray, S: np.ndarray, fallback_from: tuple | None) -> Plan:
+        sol = self._reference().solve(x0, S)
+        solver = "clarabel" if fallback_from is None else "clarabel (fast solver did not converge)"
+        if sol.status in ("optimal", "inaccurate"):
+            return self._plan_from_multipliers(x0, S, sol.u, sol.multipliers, sol, solver)
+        if sol.status == "infeasible" and self.bounds.has_state:
+            return self._least_violation(x0, S, "the reference solver found the problem infeasible")
+        # without state bounds the problem is feasible (the box is not empty and the budget
+        # covers its least energy): an "infeasible" report is the solver's numerical failure
+        # the reference failed too: keep the fast solver's point if it has one
+        if fallback_from is not None and fallback_from[0] == qp.CODE_INACCURATE:
+            return self._plan_from_kernel(fallback_from, "inaccurate", "riccati-ipm (inaccurate)")
+        return self._last_resort(x0, S, f"reference solver: {sol.solver_status}")
+
+    def _plan_from_multipliers(self, x0, S, u, mult, sol, solver) -> Plan:
+        T, n = self.horizon, self.system.n
+        pad = np.zeros((1, n))
+        x = np.empty((T + 1, n))
+        c = np.ascontiguousarray(S @ self._C.T)
+        kkt = qp.kkt_measure(
+            self._A, self._B, self._Q2, self._R2, c, x0, self._ulo, self._uhi, self._xlo,
+            self._xhi, self._E, u, np.vstack([pad, mult["costate"]]), mult["u_lower"],
+            mult["u_upper"], np.vstack([pad, mult["x_lower"]]), np.vstack([pad, mult["x_upper"]]),
+            float(mult["energy"]), mult["energy_subgradient"], x,
+        )  # fmt: skip
+        obj, viol = qp.objective_violation(self._Q2, self._R2, self._xlo, self._xhi, self._E, u, x)
+        status = "optimal" if sol.status == "optimal" and kkt <= REFERENCE_KKT_TOL else "inaccurate"
+        info = {
+            "solver": solver,
+            "iterations": int(sol.iterations),
+            "kkt_residual": float(kkt),
+            "violation": float(viol),
+            "polished": False,
+            "multipliers": mult,
+        }
+        return Plan(u=u, x=x, status=status, objective=float(obj), info=info)
+
+    def _finish_fallback(self, x0, S, u, solver: str, note: str) -> Plan:
+        b = self.bounds
+        u = np.clip(u, b.u_lo, b.u_hi)
+        x = self.system.rollout(x0, u, S)
+        obj, viol = qp.objective_violation(self._Q2, self._R2, self._xlo, self._xhi, self._E, u, x)
+        info = {
+            "solver": solver,
+            "iterations": 0,
+            "kkt_residual": float("nan"),
+            "violation": float(viol),
+            "polished": False,
+            "multipliers": None,
+            "note": note,
+        }
+        return Plan(u=u, x=x, status="infeasible", objective=float(obj), info=info)
+
+    def _least_violation(self, x0: np.ndarray, S: np.ndarray, note: str) -> Plan:
+        b = self.bounds
+        if not b.has_state:
+            # only the budget can be violated: the least energy plan is unique
+            u = np.clip(np.zeros_like(b.u_lo), b.u_lo, b.u_hi)
+            return self._finish_fallback(x0, S, u, "least-violation (closed form)", note)
+        u, msg = self._reference().least_violation(x0, S)
+        if u is None:
+            return self._last_resort(x0, S, f"least-violation fallback failed: {msg}")
+        plan = self._finish_fallback(x0, S, u, "least-violation (clarabel)", note)
+        plan.info["least_violation"] = msg
+        return plan
+
+    def _last_resort(self, x0: np.ndarray, S: np.ndarray, note: str) -> Plan:
+        """Every solver failed: the unconstrained optimum clipped into the box, "inaccurate"."""
+        T, m = self.horizon, self.system.m
+        out = qp.solve_mpc(
+            self._A, self._B, self._C, self._Q2, self._R2, self._ulo, self._uhi, self._xlo,
+            self._xhi, np.inf, x0, S, self._no_rows, self._no_rows, self._sgn[:0], self._h[:0],
+            self._esg, self._fixed, self._ufixv, 1e-10, 0, False, self._trace, self._opts,
+        )  # fmt: skip
+        u = out[2] if np.all(np.isfinite(out[2])) else np.zeros((T, m))
+        plan = self._finish_fallback(
+            x0, S, u, "clipped unconstrained plan (all solvers failed)", note
+        )
+        return Plan(plan.u, plan.x, "inaccurate", plan.objective, plan.info)
