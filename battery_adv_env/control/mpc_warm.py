@@ -58,7 +58,7 @@ def kernel_plan(arrays: tuple, scalars: tuple, status: str, solver: str, warm: b
             "energy_subgradient": g,
         },
     }
-    return Plan(u=u, x=x, status=status, objective=float(obj), info=info)
+    return Plan.from_kernel(u, x, status, float(obj), info)
 
 
 class KernelMultipliers(Mapping):
