@@ -235,9 +235,10 @@ def warm_solve(fdata, idata, x0, S, state_i, state_f, cache, max_rounds, buf):
     gsign = state_f[: T * m].reshape((T, m))
     xact = state_i[T * m : T * m + nc] != 0
     fac, coup = _cache_views(cache, T, n, m)
+    # stationarity tolerance inf: the full KKT test below decides acceptance
     res = active_set_rounds_on(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn, h, epi,
                                ucode, gsign, xact, state_f[T * m] != 0.0, state_f[T * m + 1],
-                               state_f[T * m + 2], max_rounds, state_f[T * m + 2], fac, coup,
+                               state_f[T * m + 2], max_rounds, np.inf, fac, coup,
                                True, state_f[T * m + 3] != 0.0)  # fmt: skip
     ok, u, _x, lam, zul, zuu, zxl, zxu, nuE, g, rounds, e_act, cached = res
     state_f[T * m] = 1.0 if e_act else 0.0
