@@ -32,14 +32,29 @@ __all__ = ["TrainResult", "default_hyperparams", "train_adversary"]
 def default_hyperparams(algo: str, mode: str = "one_shot") -> dict[str, Any]:
     """Return the keyword arguments of the SB3 constructor used by default.
 
-    PPO (the recommended algorithm): `TanhMeanPolicy`, 256 steps per update,
-    minibatches of 64, 10 epochs, a learning rate decaying linearly from 3e-4
-    to 3e-5 over the run ("lr_decay", which `train_adversary` turns into SB3's
-    ``LinearSchedule``: the late, small steps settle the policy's direction);
-    one-shot episodes have one step, so ``gamma`` plays no role there (0.99
-    in sequential mode, with 2048 steps per update). SAC / TD3: SB3's
-    defaults with 1000 warm-up steps (TD3 adds Gaussian exploration noise of
-    0.1, set in `train_adversary`).
+    PPO (the recommended algorithm): `TanhMeanPolicy`, minibatches of 64, 10
+    epochs, a learning rate decaying linearly from 3e-4 to 3e-5 over the run
+    ("lr_decay", which `train_adversary` turns into SB3's ``LinearSchedule``:
+    the late, small steps settle the policy's direction).
+
+    - One-shot: 256 steps per update; episodes have one step, so ``gamma``
+      (0.99) plays no role.
+    - Sequential: 512 steps per update, ``gamma = 0`` and an initial action
+      std of ``exp(-2)`` (``log_std_init``). The env's step reward is the
+      step's extra stage cost over the clean closed loop; its first-order part
+      (the pushed action's own cost) is what a policy can climb from an
+      untrained start. Over later steps the re-planning MPC corrects the push
+      and, the clean loop being optimal, the first-order parts cancel: the
+      discounted return (``gamma = 0.99``) is quadratic in the perturbation
+      and flat around the untrained policy, which learned nothing (PJM, 15k
+      steps: mean episode reward 0.27 -> 0.25; ``gamma = 0``: 0.29 -> 1.6).
+      The myopic policy is the greedy closed-loop attack (it pushes every
+      applied action the most), a consistent push whose cost compounds: at
+      100k steps (6-8 min on one core) 75-79 % (PJM) and 93 % (ARIMA) of the
+      white-box closed-loop attack's increase at the two smaller budgets.
+
+    SAC / TD3: SB3's defaults with 1000 warm-up steps (TD3 adds Gaussian
+    exploration noise of 0.1, set in `train_adversary`).
 
     Args:
         algo: "ppo", "sac" or "td3".
@@ -57,16 +72,18 @@ def default_hyperparams(algo: str, mode: str = "one_shot") -> dict[str, Any]:
     """
     check_algo(algo)
     if algo == "ppo":
-        steps = 256 if mode == "one_shot" else 2048
-        return {
+        params = {
             "policy": POLICY_PATH,
-            "n_steps": steps,
+            "n_steps": 256,
             "batch_size": 64,
             "n_epochs": 10,
             "learning_rate": 3e-4,
             "lr_decay": 0.1,
             "gamma": 0.99,
         }
+        if mode == "sequential":
+            params.update(n_steps=512, gamma=0.0, policy_kwargs={"log_std_init": -2.0})
+        return params
     return {"policy": "MlpPolicy", "learning_starts": 1000, "gamma": 0.99}
 
 
@@ -211,7 +228,9 @@ def train_adversary(
         mode: "one_shot" or "sequential" (None: the id's).
         action_map: "sphere", "ball" or "peak" (None: the id's).
         seed: seeds the algorithm and the envs (>= 0; training env ``i`` gets ``seed + i``).
-        eval_freq: steps between evaluations (default ``timesteps // 20``).
+        eval_freq: steps between evaluations (default ``timesteps // 20``;
+            ``timesteps // 5`` in sequential mode, whose episodes cost ``2 T``
+            victim plans each).
         n_eval_episodes: held-out episodes per evaluation.
         final_episodes: held-out episodes of the final evaluation (None: every
             held-out window, in order).
@@ -245,6 +264,8 @@ def train_adversary(
     train_env = _train_env(env_id, make, seed, out, n_envs)
     base = eval_env.unwrapped  # the same settings as the training envs, held-out windows
     model = _build_model(algo, train_env, base, seed, out, hyperparams)
+    if eval_freq is None and base.mode == "sequential":
+        eval_freq = max(1, timesteps // 5)
     evals = dict(eval_freq=eval_freq, n_eval_episodes=n_eval_episodes, progress=progress)
     with warnings.catch_warnings():
         # SB3 warns when the eval env is not a SubprocVecEnv like the training envs (benign)

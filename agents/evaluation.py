@@ -32,7 +32,8 @@ def evaluate_model(
 
     Returns:
         A dict with "episodes", "mean_reward" (per episode), "mean_increase"
-        (raw), "mean_target_before", "mean_target_after" and "reward_scale".
+        (raw), "mean_target_before", "mean_target_after" and "reward_scale"
+        (the mean of the episodes' scales: the sequential default is per episode).
 
     Raises:
         ValueError: if ``seed`` is negative or ``episodes`` below 1.
@@ -46,7 +47,7 @@ def evaluate_model(
     count = len(windows) if episodes is None and windows is not None else (episodes or 100)
     if windows is not None:
         count = min(count, len(windows))
-    rewards, increases, before, after = [], [], [], []
+    rewards, increases, before, after, scales = [], [], [], [], []
     for i in range(count):
         options = {"window": windows[i]} if windows is not None else None
         obs, info = base.reset(seed=seed + i, options=options)
@@ -59,13 +60,14 @@ def evaluate_model(
         increases.append(info["increase"])
         before.append(info["target_before"])
         after.append(info["target_after"])
+        scales.append(info["reward_scale"])
     return {
         "episodes": count,
         "mean_reward": float(np.mean(rewards)),
         "mean_increase": float(np.mean(increases)),
         "mean_target_before": float(np.mean(before)),
         "mean_target_after": float(np.mean(after)),
-        "reward_scale": float(base.reward_scale),
+        "reward_scale": float(np.mean(scales)),
     }
 
 

@@ -58,7 +58,8 @@ def adversary_metadata(env: Any, *, algo: str, **extra: Any) -> dict[str, Any]:
     Returns:
         A JSON-serialisable dict with "format", "algo", "mode", "victim",
         "target", "delta", "norm", "action_map", "rows", "window", "n", "p",
-        "episode_length", "obs_loc", "obs_scale", "obs_clip", "reward_scale",
+        "episode_length", "obs_loc", "obs_scale", "obs_clip", "reward_scale"
+        (None when the scale is per episode), "relative_reward",
         and "victim_spec" (see `victim_spec`) for a package LQR or MPC victim.
 
     Example:
@@ -85,7 +86,9 @@ def adversary_metadata(env: Any, *, algo: str, **extra: Any) -> dict[str, Any]:
         "obs_loc": base.obs_loc,
         "obs_scale": base.obs_scale,
         "obs_clip": base.obs_clip,
-        "reward_scale": base.reward_scale,
+        # sequential default: a scale per episode (the clean one's, see relative_reward_scale)
+        "reward_scale": None if getattr(base, "relative_reward", False) else base.reward_scale,
+        "relative_reward": bool(getattr(base, "relative_reward", False)),
     }
     spec = victim_spec(base.victim)
     if spec is not None:

@@ -27,6 +27,7 @@ from battery_adv_env.envs.adversary_reward import (
     default_reward_scale,
     initial_target,
     next_running_target,
+    relative_reward_scale,
 )
 from battery_adv_env.envs.adversary_spaces import (
     ACTION_MAPS,
@@ -82,8 +83,8 @@ class AdversaryEnv(gym.Env[np.ndarray, np.ndarray]):
       (same demand, same forecaster draws) is run at ``reset``; the reward of
       step ``t`` is the step's increment of the episode target (stage cost
       for "cost", increase of the running max for "max_u", ``||u_t||_1`` for
-      "l1_u") minus the same increment in the unattacked run. Rewards thus sum
-      to the increase of the whole episode's target over the clean closed loop.
+      "l1_u") minus the same increment in the unattacked run, so rewards sum
+      to the episode target's increase over the clean closed loop (scaled).
 
     ## Action Space
 
@@ -108,10 +109,12 @@ class AdversaryEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Rewards
 
-    ``(target_after - target_before) / reward_scale``, with the raw values in
-    ``info``. ``reward_scale`` defaults to `default_reward_scale`: for "cost"
-    ``delta^2 lambda1``, so the one-shot reward against the LQR (l2) is the
-    fraction of the optimal increase reached (at most 1).
+    ``(target_after - target_before) / reward_scale``, raw values in ``info``.
+    One-shot, the scale defaults to `default_reward_scale` (``delta^2 lambda1``
+    for "cost": the reward against the LQR in l2 is the fraction of the
+    optimum). Sequential, to `relative_reward_scale`, set at each ``reset``
+    (``J_clean / T`` for "cost": the return is ``T (J / J_clean - 1)``). A
+    float ``reward_scale`` is used as is in both modes.
 
     ## Starting State
 
@@ -132,8 +135,8 @@ class AdversaryEnv(gym.Env[np.ndarray, np.ndarray]):
     total, ``J`` of Eq. (2) with ``x_0' Q x_0`` for "cost"),
     "target_after" (attacked target so far), "increase" (their difference),
     "step_increase" (this step's raw reward), "size" (``||d||``), "delta",
-    "reward_scale", "window" and, in one-shot mode, "plan_status" and
-    "forecast" (``S_hat``, shape ``(k, p)``).
+    "reward_scale" (this episode's), "window" and, in one-shot mode,
+    "plan_status" and "forecast" (``S_hat``, shape ``(k, p)``).
 
     ## Arguments
 
@@ -150,10 +153,10 @@ class AdversaryEnv(gym.Env[np.ndarray, np.ndarray]):
     - ``delta``: the budget, > 0 (default 1.0). ``norm``: "l2" (default), "linf", "l1".
     - ``mode``: "one_shot" (default) or "sequential".
     - ``action_map``: "sphere" (default), "ball" or "peak".
-    - ``reward_scale``: a positive float, or None for `default_reward_scale`.
+    - ``reward_scale``: a positive float, or None (default; sequential: then
+      ``relative_reward`` is True and ``reward_scale`` NaN until a ``reset``).
     - ``obs_loc``, ``obs_scale``, ``obs_clip``: the observation's normalisation
-      (defaults 0, 1, 100).
-    - ``windows``: a sequence of window pins to draw from, or None.
+      (defaults 0, 1, 100). ``windows``: window pins to draw from, or None.
     - ``render_mode``: None (no rendering).
 
     ## Version History
@@ -232,11 +235,13 @@ class AdversaryEnv(gym.Env[np.ndarray, np.ndarray]):
             )
         self.rows = int(rows)
         self._target = check_victim_api(self.victim, mode, target, self.system)
-        self.reward_scale = (
+        self.relative_reward = reward_scale is None and mode == "sequential"
+        self._fixed_scale = (
             default_reward_scale(self.system, self.rows, self.delta, self.norm, target)
             if reward_scale is None
             else _positive(reward_scale, "reward_scale")
         )
+        self.reward_scale = float("nan") if self.relative_reward else self._fixed_scale
         p = self.system.p
         size = self.system.n + self.window * p + 1
         self.observation_space = spaces.Box(
@@ -318,11 +323,7 @@ class AdversaryEnv(gym.Env[np.ndarray, np.ndarray]):
         self._obs = obs
         self._done = False
         self._t = 0
-        info: dict[str, Any] = {
-            "window": inner_info.get("window"),
-            "delta": self.delta,
-            "reward_scale": self.reward_scale,
-        }
+        info: dict[str, Any] = {"window": inner_info.get("window"), "delta": self.delta}
         if self.mode == "one_shot":
             self._x0 = np.array(obs["state"], dtype=float)
             self._S = np.array(obs["forecast"][: self.rows], dtype=float)
@@ -334,9 +335,12 @@ class AdversaryEnv(gym.Env[np.ndarray, np.ndarray]):
             # same seed and options: the twin draws the same window and forecasts
             self._clean = self._clean_closed_loop(inner_seed, inner_options)
             self._before = self._clean[-1]
+            if self.relative_reward:
+                args = (self.target_name, self._before, self.episode_length, self._fixed_scale)
+                self.reward_scale = relative_reward_scale(*args)
             self._running = initial_target(self.target_name, self.system, obs["state"])
             self._reset_victim()
-        info["target_before"] = self._before
+        info["target_before"], info["reward_scale"] = self._before, self.reward_scale
         self._info = info
         return self._flat(obs), dict(info)
 

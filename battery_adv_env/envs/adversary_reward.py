@@ -12,6 +12,7 @@ __all__ = [
     "default_reward_scale",
     "initial_target",
     "next_running_target",
+    "relative_reward_scale",
 ]
 
 #: What the adversary may increase (names of `battery_adv_env.attacks.TARGETS`).
@@ -59,6 +60,44 @@ def default_reward_scale(system: Any, horizon: int, delta: float, norm: str, tar
     if target == "l1_u":
         return float(radius * sigma1 * np.sqrt(horizon * system.m))
     return float(radius * sigma1)
+
+
+def relative_reward_scale(target: str, clean_target: float, steps: int, fallback: float) -> float:
+    """Return the sequential mode's default scale: the clean episode's target per step.
+
+    For the additive targets ("cost", "l1_u") the clean episode's target over
+    its ``steps`` (``J_clean / T`` for "cost": the clean loop's mean stage
+    cost), so an episode's return is ``T (J - J_clean) / J_clean``, ``T``
+    times the relative increase that
+    `battery_adv_env.bench.attacks.closed_loop_goal` measures, and a step's
+    reward is its extra stage cost in units of the clean mean one (O(0.1 .. 1)
+    for a good perturbation, where the one-shot constant ``delta^2 lambda1``
+    gave 1e-6 and left the value function's error far above the signal). For
+    "max_u" / "min_u" (a running maximum) ``|clean_target|`` itself: the
+    return is the relative increase.
+
+    Args:
+        target: one of `ADVERSARY_TARGETS`.
+        clean_target: the clean episode's target (``J_clean`` for "cost").
+        steps: the episode's length ``T`` (>= 1).
+        fallback: the positive scale used when ``|clean_target|`` is 0, not
+            finite or below ``1e-12 fallback`` (e.g. "max_u" of an idle battery).
+
+    Returns:
+        The positive scale.
+
+    Example:
+        >>> relative_reward_scale("cost", 400.0, 100, 1.0)
+        4.0
+        >>> relative_reward_scale("max_u", -4.0, 9, 1.0)
+        4.0
+        >>> relative_reward_scale("l1_u", 0.0, 5, 2.5)
+        2.5
+    """
+    scale = abs(float(clean_target))
+    if not (np.isfinite(scale) and scale > 1e-12 * fallback):
+        return float(fallback)
+    return scale / steps if target in ("cost", "l1_u") else scale
 
 
 def initial_target(target: str, system: Any, x0: Any) -> float:

@@ -109,7 +109,12 @@ def test_plot_learning_curve_without_logs_still_writes_a_png(tmp_path):
 
 def test_defaults_and_bad_arguments():
     assert default_hyperparams("ppo")["policy"] == "agents.policies:TanhMeanPolicy"
-    assert default_hyperparams("ppo", "sequential")["n_steps"] == 2048
+    seq = default_hyperparams("ppo", "sequential")
+    assert (seq["n_steps"], seq["gamma"]) == (512, 0.0)
+    assert seq["policy_kwargs"] == {"log_std_init": -2.0}
+    one_shot = default_hyperparams("ppo")
+    assert (one_shot["n_steps"], one_shot["gamma"]) == (256, 0.99)
+    assert "policy_kwargs" not in one_shot
     assert default_hyperparams("sac")["policy"] == "MlpPolicy"
     with pytest.raises(ValueError, match=r"`algo` must be one of .*got 'dqn'"):
         default_hyperparams("dqn")
@@ -161,6 +166,16 @@ def test_a_sequential_adversary_trains_and_attacks_every_window(tmp_path):
     )
     meta = json.loads(res.metadata_path.read_text())
     assert (meta["mode"], meta["victim"], meta["rows"]) == ("sequential", "mpc", 4)
+    assert (meta["reward_scale"], meta["relative_reward"]) == (None, True)
+    # the default per-episode scale: the held-out clean closed loops' J / T, averaged
+    base = make_adversary_env(
+        "BatteryAdv/AdversaryARIMA-Sequential-v0", split="eval", env_kwargs={"episode_length": 4}
+    ).unwrapped
+    scales = [
+        base.reset(seed=2 + i, options={"window": base.windows[i]})[1]["target_before"] / 4
+        for i in range(2)
+    ]
+    assert res.metrics["reward_scale"] == pytest.approx(np.mean(scales), rel=1e-12)
     attack = LearnedAttack(res.model_path, delta=0.3)
     env = ForecastAttack(BatteryStorageEnv(episode_length=4), attack)
     _, info = env.reset(seed=0)
