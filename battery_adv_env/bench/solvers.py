@@ -289,7 +289,8 @@ def bench_solvers(
     Returns:
         Rows in `run_benchmarks`' format, one per problem and library, with
         "library", "status" ("ok", "FAIL", "not installed", ...), "max_abs_diff",
-        "calls" and "kind" ("sweep", "hot" or "jacobian").
+        "calls", "kind" ("sweep", "hot" or "jacobian") and "load" (the load
+        averages as the run ended, or None).
 
     Raises:
         TypeError: if ``repeats`` is not an integer.
@@ -323,6 +324,9 @@ def bench_solvers(
     name = f"jacobian {hot.name}: plan + full du/dS (u and J checked)"
     forecasts = hot.forecasts(repeats + 1, offset=2)
     rows += _compare(name, _jacobian_ours(hot), {daqp: ref}, forecasts, budget, kind="jacobian")
+    load = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
+    for row in rows:
+        row["load"] = load  # as the run ended, for `format_solver_table`
     return rows
 
 
@@ -350,7 +354,10 @@ def format_solver_table(rows: list[dict]) -> str:
     """
     keys = [lib.key for lib in LIBRARIES]
     names = list(dict.fromkeys(r["name"] for r in rows))
-    load = ", ".join(f"{v:.2f}" for v in os.getloadavg()) if hasattr(os, "getloadavg") else "?"
+    measured = next((r["load"] for r in rows if r.get("load")), None)
+    if measured is None and hasattr(os, "getloadavg"):
+        measured = os.getloadavg()  # rows without a recorded load: the load now
+    load = ", ".join(f"{v:.2f}" for v in measured) if measured else "?"
     threads = os.environ.get("OPENBLAS_NUM_THREADS", "unset")
     calls = max((r.get("planned", 0) for r in rows), default=0)
     lines = [

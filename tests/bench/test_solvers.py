@@ -131,6 +131,15 @@ def test_the_table_has_a_row_per_horizon_dimension_hot_loop_and_jacobian(small_r
     assert "not installed" not in table
 
 
+def test_the_table_prints_the_load_recorded_by_the_run_not_the_load_now(small_rows, monkeypatch):
+    assert all(len(r["load"]) == 3 for r in small_rows)  # recorded as the run ended
+    rows = [dict(r, load=[7.25, 6.5, 5.75]) for r in small_rows]
+    monkeypatch.setattr(solvers.os, "getloadavg", lambda: (0.0, 0.0, 0.0))
+    assert "load average 7.25, 6.50, 5.75;" in solvers.format_solver_table(rows)
+    bare = [{k: v for k, v in r.items() if k != "load"} for r in small_rows]
+    assert "load average 0.00, 0.00, 0.00;" in solvers.format_solver_table(bare)
+
+
 def test_a_missing_library_says_not_installed(monkeypatch):
     monkeypatch.setitem(sys.modules, "piqp", None)  # `import piqp` raises ImportError
     rows = solvers.bench_solvers(repeats=1, horizons=(6,), dimensions=(), hot_horizon=6)
