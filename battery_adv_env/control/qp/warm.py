@@ -11,7 +11,7 @@ optimum as a cold solve.
 At the paper's sizes a solve takes tens of microseconds, so what it costs to
 call matters: the problem data travel as two flat arrays (`pack_problem`), the
 active set as two more, and the result is written into one flat buffer
-(`result_views` reads it), so a call passes seven arrays and boxes a few
+(`result_views` reads it), with the factor cache: a call passes eight arrays and boxes a few
 scalars.
 
 Layouts (row-major, shapes as in `battery_adv_env.control.qp.ipm.solve_mpc`):
