@@ -252,18 +252,11 @@ class InputDrivenSystem:
             ...     print(str(exc)[:29])
             `forecast` overflows float64:
         """
-        T = S.shape[0]
         size_x0 = float(np.abs(x0).max()) if x0.size else 0.0
         size_s = float(np.abs(S).max()) if S.size else 0.0
-        log_a, log_c, log_q = self._log_norms
-        # |x_t| <= a^t (|x0| + t c |S|_max), so J(0) <= q (T + 1) a^(2T) (|x0| + T c |S|_max)^2
-        if size_x0 < 1e100 and size_s < 1e100 and max(log_a, log_c, log_q) < 100.0:
-            drive = size_x0 + T * math.exp(log_c) * size_s
-            if drive == 0.0:
-                return
-            bound = log_q + math.log(T + 1.0) + 2.0 * T * max(log_a, 0.0) + 2.0 * math.log(drive)
-            if bound <= _LOG_SAFE_COST:
-                return
+        gain, limit = self.safe_drive(S.shape[0])
+        if size_x0 < 1e100 and size_s < 1e100 and size_x0 + gain * size_s <= limit:
+            return
         if not (math.isfinite(size_x0) and math.isfinite(size_s)):
             return  # NaN or inf: the callers' finiteness checks report it
         if not np.isfinite(self._free_cost(x0, np.zeros_like(S))):
@@ -291,6 +284,7 @@ class InputDrivenSystem:
             (24.0, True)
         """
         log_a, log_c, log_q = self._log_norms
+        # |x_t| <= a^t (|x0| + t c |S|_max), so J(0) <= q (T + 1) a^(2T) (|x0| + T c |S|_max)^2
         if max(log_a, log_c, log_q) >= 100.0:
             return 0.0, 0.0
         T = int(horizon)

@@ -32,7 +32,7 @@ from battery_adv_env.control.base import Controller, Plan
 from battery_adv_env.control.batch import PlanBatch, plan_batch
 from battery_adv_env.control.batch_act import act_batch
 from battery_adv_env.control.mpc_fallback import MPCFallbacks
-from battery_adv_env.control.mpc_warm import WarmStart, kernel_plan
+from battery_adv_env.control.mpc_warm import WarmStart, kernel_plan, multipliers_of
 from battery_adv_env.control.reference import ReferenceProblem
 from battery_adv_env.control.state_sensitivity import FirstActionJacobians, mpc_first_action
 from battery_adv_env.system import InputDrivenSystem
@@ -331,12 +331,10 @@ class MPCController(MPCFallbacks, Controller):
             return self._plan_from_kernel(out, "optimal")
         return self._plan_reference(x0, S, fallback_from=out)
 
-    def _plan_from_kernel(
-        self, out: tuple, status: str, solver: str = "riccati-ipm", warm: bool = False
-    ) -> Plan:
+    def _plan_from_kernel(self, out: tuple, status: str, solver: str = "riccati-ipm") -> Plan:
         (_, iters, u, x, lam, zul, zuu, zxl, zxu, nuE, g, kkt, polished, _mu, obj, viol) = out
-        arrays = (u, x, lam[1:], zul, zuu, zxl[1:], zxu[1:], g)
-        return kernel_plan(arrays, (iters, nuE, kkt, polished, obj, viol), status, solver, warm)
+        mult = multipliers_of(lam[1:], zul, zuu, zxl[1:], zxu[1:], nuE, g)
+        return kernel_plan(u, x, mult, (iters, kkt, polished, obj, viol), status, solver, False)
 
     # -- batches -------------------------------------------------------------------------
     def plan_batch(self, x0s: Any, forecasts: Any) -> PlanBatch:

@@ -22,25 +22,41 @@ import numpy as np
 from battery_adv_env.control import qp
 from battery_adv_env.control.base import Plan
 
-__all__ = ["WARM_ROUNDS", "KernelMultipliers", "WarmStart", "kernel_plan"]
+__all__ = ["WARM_ROUNDS", "KernelMultipliers", "WarmStart", "kernel_plan", "multipliers_of"]
 
 #: Active-set rounds a warm start may take before the cold solve takes over.
 WARM_ROUNDS = 12
 
 
-def kernel_plan(arrays: tuple, scalars: tuple, status: str, solver: str, warm: bool) -> Plan:
+def multipliers_of(lam, zul, zuu, zxl, zxu, nuE, g) -> dict[str, Any]:
+    """``info["multipliers"]`` from kernel arrays (``lam``, ``zxl``, ``zxu``: ``x_1 .. x_T``)."""
+    return {
+        "u_lower": zul,
+        "u_upper": zuu,
+        "x_lower": zxl,
+        "x_upper": zxu,
+        "costate": lam,
+        "energy": float(nuE),
+        "energy_subgradient": g,
+    }
+
+
+def kernel_plan(
+    u: np.ndarray, x: np.ndarray, multipliers: Mapping, scalars: tuple, status: str,
+    solver: str, warm: bool,
+) -> Plan:  # fmt: skip
     """Build the `Plan` of a fast solve.
 
     Args:
-        arrays: ``(u, x, lam, zul, zuu, zxl, zxu, g)``; ``x`` has a row for
-            ``x_0``, ``lam``, ``zxl`` and ``zxu`` only rows for ``x_1 .. x_T``.
-        scalars: ``(iterations, nuE, kkt, polished, J, violation)``.
+        u: the inputs, shape ``(T, m)``.
+        x: the states ``x_0 .. x_T``, shape ``(T + 1, n)``.
+        multipliers: ``info["multipliers"]`` (`multipliers_of` or `KernelMultipliers`).
+        scalars: ``(iterations, kkt, polished, J, violation)``.
         status: the plan's status.
         solver: ``info["solver"]``.
         warm: ``info["warm_start"]``.
     """
-    u, x, lam, zul, zuu, zxl, zxu, g = arrays
-    iters, nuE, kkt, polished, obj, viol = scalars
+    iters, kkt, polished, obj, viol = scalars
     info = {
         "solver": solver,
         "iterations": int(iters),
@@ -48,15 +64,7 @@ def kernel_plan(arrays: tuple, scalars: tuple, status: str, solver: str, warm: b
         "kkt_residual": float(kkt),
         "violation": float(viol),
         "polished": bool(polished),
-        "multipliers": {
-            "u_lower": zul,
-            "u_upper": zuu,
-            "x_lower": zxl,
-            "x_upper": zxu,
-            "costate": lam,
-            "energy": float(nuE),
-            "energy_subgradient": g,
-        },
+        "multipliers": multipliers,
     }
     return Plan.from_kernel(u, x, status, float(obj), info)
 
@@ -80,15 +88,7 @@ class KernelMultipliers(Mapping):
         if self._made is None:
             T, n, m = self._dims
             _u, g, zul, zuu, _x, lam, zxl, zxu = qp.result_views(self._buf, T, n, m)
-            self._made = {
-                "u_lower": zul,
-                "u_upper": zuu,
-                "x_lower": zxl,
-                "x_upper": zxu,
-                "costate": lam,
-                "energy": self._energy,
-                "energy_subgradient": g,
-            }
+            self._made = multipliers_of(lam, zul, zuu, zxl, zxu, self._energy, g)
         return self._made
 
     def __getitem__(self, key: str) -> Any:
@@ -125,12 +125,6 @@ class WarmStart:
         self._state = qp.new_state(T, n, m, kernel_args[10].size)
         self._valid = False
         self._x0 = np.zeros(n)
-        self.hits = 0
-        self.misses = 0
-
-    def reset(self) -> None:
-        """Forget the stored active set (the next solve is cold)."""
-        self._valid = False
 
     def try_plan(self, x0: Any, forecast: Any) -> Plan | None:
         """The warm plan for raw ``plan`` arguments, or None (no state, unusual input, a miss).
@@ -165,22 +159,14 @@ class WarmStart:
         if code == qp.CODE_BAD_INPUT:
             return None  # refused before the rounds: the full checks decide, the state is kept
         if code != qp.CODE_OPTIMAL or not math.isfinite(obj):
-            self.misses += 1
             self._valid = False
             return None
-        self.hits += 1
         k = T * m
-        info = {
-            "solver": "riccati-ipm",
-            "iterations": rounds,
-            "warm_start": True,
-            "kkt_residual": kkt,
-            "violation": viol,
-            "polished": True,
-            "multipliers": KernelMultipliers(buf, self._dims, nuE),
-        }
         u, x = buf[:k].reshape(T, m), buf[4 * k : 4 * k + (T + 1) * n].reshape(T + 1, n)
-        return Plan.from_kernel(u, x, "optimal", obj, info)
+        mult = KernelMultipliers(buf, self._dims, nuE)
+        return kernel_plan(
+            u, x, mult, (rounds, kkt, True, obj, viol), "optimal", "riccati-ipm", True
+        )
 
     def record(self, out: tuple) -> None:
         """Store the active set of a cold solve's optimal result ``out`` (of ``solve_mpc``)."""
