@@ -30,13 +30,16 @@ One code path for every dimension, one concept per module:
   through a Schur complement of Riccati solves.
 - `~battery_adv_env.control.qp.active_set`: primal-dual active-set rounds correct
   a wrong guess, and the same rounds started from a previous solution's active set
-  are the warm start (`~.warm`) that `MPCController.plan` uses across calls.
+  are the warm start (`~.warm`) that `MPCController.plan` uses across calls; it
+  keeps the factorisations of the last few active sets it met (`~.factor_cache`).
 - `~battery_adv_env.control.qp.kkt`: the scale-aware KKT residual that decides
-  every result's status (<= `KKT_OPTIMAL`), and the objective. A polished or
+  every result's status (<= `KKT_OPTIMAL`), and the objective, in one pass over
+  the stages (`certificate`). A polished or
   warm-started point is kept only if it passes it, so it is a certified KKT point.
 
 Every solve allocates its workspaces once (no allocation per stage or
-iteration), so the kernels are re-entrant. Multiplier conventions are those of
+iteration; a warm solve writes into its controller's arrays), so the kernels are
+re-entrant. Multiplier conventions are those of
 `battery_adv_env.control.reference`.
 """
 

@@ -23,6 +23,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from battery_adv_env.control.qp.factor_cache import (
+    claim_slot,
+    empty_slots,
+    find_slot,
+    slot_views,
+    store_key,
+)
 from battery_adv_env.control.qp.kkt import input_stationarity
 from battery_adv_env.control.qp.polish import polish_on, polish_solve, polish_workspace
 from battery_adv_env.control.qp.status import KIND_U, KIND_X
@@ -153,39 +160,55 @@ def active_set_rounds(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn, h
     primal-dual feasible point was reached (its input stationarity within
     ``stat_tol``).
     """
-    fac, coup = polish_workspace(0, A.shape[0], B.shape[1], 0)
-    res = active_set_rounds_on(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn, h, epi,
-                               ucode, gsign, xact, e_act, tol_p, tol_d, max_rounds, stat_tol,
-                               fac, coup, False, False)  # fmt: skip
-    return res[:12]
+    n, m = B.shape
+    _fac, _coup, work = polish_workspace(0, n, m, 0)
+    return active_set_rounds_on(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn, h, epi,
+                                ucode, gsign, xact, e_act, tol_p, tol_d, max_rounds, stat_tol,
+                                empty_slots(n, m), work, False)  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def _polish_cached(A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, e_act, rows, slots, work):
+    """`polish_on` on the kept factorisation of this active set, or on a new one it keeps."""
+    keys, facK, coupK = slots
+    s = find_slot(keys, ucode, gsign, e_act)
+    factored = s >= 0
+    if not factored:
+        s = claim_slot(keys)
+    fac, coup = slot_views(facK, coupK, s)
+    row_idx, row_sgn, row_h = rows
+    res = polish_on(A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, e_act, row_idx, row_sgn,
+                    row_h, fac, coup, work, factored)  # fmt: skip
+    if res[0] and not factored:
+        store_key(keys, s, ucode, gsign, e_act)
+    return res
 
 
 @njit(cache=True, error_model="numpy")
 def active_set_rounds_on(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn, h, epi,
                          ucode, gsign, xact, e_act, tol_p, tol_d, max_rounds, stat_tol,
-                         fac, coup, use_cache, valid):  # fmt: skip
-    """`active_set_rounds` that keeps the factorisation in a workspace across calls.
+                         slots, work, use_cache):  # fmt: skip
+    """`active_set_rounds` that keeps factorisations across calls.
 
-    With ``use_cache``, rounds without active state rows factor into ``(fac,
-    coup)`` (of `battery_adv_env.control.qp.polish.polish_workspace`, one coupling
-    row); ``valid`` says that the workspace already holds the factor of the
-    active set passed in. The result gains a last element: whether the workspace
-    holds the factor of the returned active set.
+    With ``use_cache``, rounds without active state rows solve on the
+    factorisation of their active set kept in ``slots`` (of
+    `battery_adv_env.control.qp.factor_cache.cache_slots`), factoring it there
+    when it is new, and write their point into ``work`` (of
+    `battery_adv_env.control.qp.polish.polish_workspace`).
     """
     for rnd in range(max_rounds):
-        row_idx, row_sgn, row_h = _state_rows(kind, idx, sgn, h, xact)
-        if use_cache and row_idx.shape[0] == 0:
-            res = polish_on(A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, e_act, row_idx,
-                            row_sgn, row_h, fac, coup, valid)  # fmt: skip
-            valid = res[0]
+        rows = _state_rows(kind, idx, sgn, h, xact)
+        if use_cache and rows[0].shape[0] == 0:
+            res = _polish_cached(A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, e_act, rows,
+                                 slots, work)  # fmt: skip
         else:
+            row_idx, row_sgn, row_h = rows
             res = polish_solve(
                 A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, e_act, row_idx, row_sgn, row_h
             )
-            valid = False
         ok, pu, px, plam, zul, zuu, zxl, zxu, nuE, g = res
         if not ok:
-            return (False, pu, px, plam, zul, zuu, zxl, zxu, nuE, g, rnd + 1, e_act, False)
+            return (False, pu, px, plam, zul, zuu, zxl, zxu, nuE, g, rnd + 1, e_act)
         changed, l1 = _update_inputs(
             B, R2, ulo, uhi, ucode, gsign, e_act, pu, plam, zul, zuu, nuE, tol_p, tol_d
         )
@@ -194,15 +217,16 @@ def active_set_rounds_on(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn
                 E, epi, ucode, gsign, e_act, pu, l1, nuE, tol_p, tol_d, changed
             )
             if hopeless:
-                return (False, pu, px, plam, zul, zuu, zxl, zxu, nuE, g, rnd + 1, e_act, False)
+                return (False, pu, px, plam, zul, zuu, zxl, zxu, nuE, g, rnd + 1, e_act)
             changed = changed or switched
         if _update_states(kind, idx, sgn, h, xact, px, zxl, zxu, tol_p, tol_d):
             changed = True
-        if not changed:
-            ok = input_stationarity(B, R2, pu, plam, zul, zuu, nuE, g) <= stat_tol
-            return (ok, pu, px, plam, zul, zuu, zxl, zxu, nuE, g, rnd + 1, e_act, valid)
-        valid = False
-    return (False, pu, px, plam, zul, zuu, zxl, zxu, nuE, g, max_rounds, e_act, False)
+        if not changed:  # a caller passing stat_tol = inf runs the full KKT test itself
+            ok = stat_tol == np.inf
+            if not ok:
+                ok = input_stationarity(B, R2, pu, plam, zul, zuu, nuE, g) <= stat_tol
+            return (ok, pu, px, plam, zul, zuu, zxl, zxu, nuE, g, rnd + 1, e_act)
+    return (False, pu, px, plam, zul, zuu, zxl, zxu, nuE, g, max_rounds, e_act)
 
 
 @njit(cache=True, error_model="numpy")

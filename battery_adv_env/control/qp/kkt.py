@@ -6,126 +6,132 @@ import math
 
 from numba import njit
 
-__all__ = ["input_stationarity", "kkt_measure", "objective_violation"]
+__all__ = ["certificate", "input_stationarity", "kkt_measure", "objective_violation"]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _bounds_at(v, lo, hi, zl, zu, xl, pr, cp, du):
+    """One entry's bounds folded into the scale, primal, complementarity and dual maxima."""
+    if math.isfinite(lo):
+        xl = max(xl, abs(lo))
+        pr = max(pr, lo - v)
+        cp = max(cp, abs(zl * (v - lo)))
+    else:
+        du = max(du, abs(zl))
+    if math.isfinite(hi):
+        xl = max(xl, abs(hi))
+        pr = max(pr, v - hi)
+        cp = max(cp, abs(zu * (hi - v)))
+    else:
+        du = max(du, abs(zu))
+    return xl, pr, cp, max(du, max(-zl, -zu))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _inputs_at(B, R2, ulo, uhi, t, u, lam, zul, zuu, nuE, g):
+    """Stage ``t``'s input rows: ``(gs, xs, stat, prim, comp, dual, sub, u'R2 u, |u|_1)``."""
+    m = u.shape[1]
+    n = B.shape[0]
+    gl, xl, st, pr, cp, du, sb, quad, l1 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    for i in range(m):
+        ui, zl, zu = u[t, i], zul[t, i], zuu[t, i]
+        r = 0.0
+        for j in range(m):
+            v = R2[i, j] * u[t, j]
+            r += v
+            gl = max(gl, abs(v))
+        quad += ui * r
+        for j in range(n):
+            v = B[j, i] * lam[t + 1, j]
+            r += v
+            gl = max(gl, abs(v))
+        ng = nuE * g[t, i]
+        r += -zl + zu + ng
+        gl = max(gl, max(abs(zl), abs(zu)), abs(ng))
+        st = max(st, abs(r))
+        xl = max(xl, abs(ui))
+        l1 += abs(ui)
+        xl, pr, cp, du = _bounds_at(ui, ulo[t, i], uhi[t, i], zl, zu, xl, pr, cp, du)
+        if nuE != 0.0:
+            sb = max(sb, abs(g[t, i]) - 1.0)
+            cp = max(cp, abs(nuE * (abs(ui) - g[t, i] * ui)))
+    return gl, xl, st, pr, cp, du, sb, quad, l1
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _states_at(A, Q2, xlo, xhi, t, lam, zxl, zxu, x):
+    """State ``x_t``'s rows (``t >= 1``): ``(gs, xs, stat, prim, comp, dual, x'Q2 x, excess)``."""
+    T = lam.shape[0] - 1
+    n = A.shape[0]
+    gl, xl, st, pr, cp, du, quad, viol = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    for i in range(n):
+        xi, zl, zu = x[t, i], zxl[t, i], zxu[t, i]
+        r = -lam[t, i] - zl + zu
+        gl = max(gl, max(abs(lam[t, i]), abs(zl)), abs(zu))
+        qx = 0.0
+        for j in range(n):
+            v = Q2[i, j] * x[t, j]
+            qx += v
+            r += v
+            gl = max(gl, abs(v))
+            if t < T:
+                v = A[j, i] * lam[t + 1, j]
+                r += v
+                gl = max(gl, abs(v))
+        quad += xi * qx
+        st = max(st, abs(r))
+        xl = max(xl, abs(xi))
+        lo, hi = xlo[t, i], xhi[t, i]
+        viol += max(0.0, xi - hi) + max(0.0, lo - xi)
+        xl, pr, cp, du = _bounds_at(xi, lo, hi, zl, zu, xl, pr, cp, du)
+    return gl, xl, st, pr, cp, du, quad, viol
 
 
 @njit(cache=True, error_model="numpy")
-def _rollout(A, B, c, x0, u, x):
-    """``x_{t+1} = A x_t + B u_t + c_t`` from ``x0`` into ``x``."""
-    T = u.shape[0]
+def certificate(A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, u, lam, zul, zuu, zxl, zxu, nuE, g, x):
+    """`kkt_measure` and `objective_violation` of the plan in one pass: ``(kkt, J, violation)``.
+
+    Rolls ``u`` out into ``x`` stage by stage and measures each stage's rows
+    as soon as its state exists (the same residual, objective and violation as
+    the two functions, up to the order of the sums).
+    """
+    T, m = u.shape
     n = A.shape[0]
-    m = B.shape[1]
+    gs, xs, stat, prim, comp, dual, sub = 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    J = 0.0
     for i in range(n):
         x[0, i] = x0[i]
+        for j in range(n):
+            J += 0.5 * x0[i] * Q2[i, j] * x0[j]
+    viol = 0.0
+    l1 = 0.0
     for t in range(T):
         for i in range(n):
-            acc = c[t, i]
+            s = c[t, i]
             for j in range(n):
-                acc += A[i, j] * x[t, j]
+                s += A[i, j] * x[t, j]
             for j in range(m):
-                acc += B[i, j] * u[t, j]
-            x[t + 1, i] = acc
-
-
-@njit(cache=True, error_model="numpy")
-def _stationarity(A, B, Q2, R2, ulo, uhi, xlo, xhi, E, u, lam, zul, zuu, zxl, zxu, nuE, g, x):
-    """The largest stationarity residual and the scales: ``(stat, gs, xs)``."""
-    T, m = u.shape
-    n = A.shape[0]
-    gs = 1.0
-    xs = 1.0
-    stat = 0.0
-    for t in range(T):
-        for i in range(m):
-            r = 0.0
-            for j in range(m):
-                v = R2[i, j] * u[t, j]
-                r += v
-                gs = max(gs, abs(v))
-            for j in range(n):
-                v = B[j, i] * lam[t + 1, j]
-                r += v
-                gs = max(gs, abs(v))
-            r += -zul[t, i] + zuu[t, i] + nuE * g[t, i]
-            gs = max(gs, abs(zul[t, i]), abs(zuu[t, i]), abs(nuE * g[t, i]))
-            stat = max(stat, abs(r))
-            xs = max(xs, abs(u[t, i]))
-            if math.isfinite(ulo[t, i]):
-                xs = max(xs, abs(ulo[t, i]))
-            if math.isfinite(uhi[t, i]):
-                xs = max(xs, abs(uhi[t, i]))
-    for t in range(1, T + 1):
-        for i in range(n):
-            r = -lam[t, i] - zxl[t, i] + zxu[t, i]
-            gs = max(gs, abs(lam[t, i]), abs(zxl[t, i]), abs(zxu[t, i]))
-            for j in range(n):
-                v = Q2[i, j] * x[t, j]
-                r += v
-                gs = max(gs, abs(v))
-                if t < T:
-                    v = A[j, i] * lam[t + 1, j]
-                    r += v
-                    gs = max(gs, abs(v))
-            stat = max(stat, abs(r))
-            xs = max(xs, abs(x[t, i]))
-            if math.isfinite(xlo[t, i]):
-                xs = max(xs, abs(xlo[t, i]))
-            if math.isfinite(xhi[t, i]):
-                xs = max(xs, abs(xhi[t, i]))
+                s += B[i, j] * u[t, j]
+            x[t + 1, i] = s
+        gu, xu, su, pu, cu, du, sb, qu, a1 = _inputs_at(B, R2, ulo, uhi, t, u, lam, zul, zuu, nuE,
+                                                       g)  # fmt: skip
+        gx, xx, sx, px, cx, dx, qx, vx = _states_at(A, Q2, xlo, xhi, t + 1, lam, zxl, zxu, x)
+        gs, xs, stat = max(gs, max(gu, gx)), max(xs, max(xu, xx)), max(stat, max(su, sx))
+        prim, comp, dual = max(prim, max(pu, px)), max(comp, max(cu, cx)), max(dual, max(du, dx))
+        sub = max(sub, sb)
+        J += 0.5 * (qu + qx)
+        viol += vx
+        l1 += a1
     if math.isfinite(E):
         xs = max(xs, E)
-    return stat, gs, xs
-
-
-@njit(cache=True, error_model="numpy")
-def _violations(ulo, uhi, xlo, xhi, E, u, zul, zuu, zxl, zxu, nuE, g, x):
-    """Primal violation, complementarity, wrong-signed multipliers, subgradient excess."""
-    T, m = u.shape
-    n = x.shape[1]
-    prim = 0.0
-    comp = 0.0
-    dual = 0.0
-    l1 = 0.0
-    sub = 0.0
-    for t in range(T):
-        for i in range(m):
-            ui = u[t, i]
-            l1 += abs(ui)
-            if math.isfinite(ulo[t, i]):
-                prim = max(prim, ulo[t, i] - ui)
-                comp = max(comp, abs(zul[t, i] * (ui - ulo[t, i])))
-            else:
-                dual = max(dual, abs(zul[t, i]))
-            if math.isfinite(uhi[t, i]):
-                prim = max(prim, ui - uhi[t, i])
-                comp = max(comp, abs(zuu[t, i] * (uhi[t, i] - ui)))
-            else:
-                dual = max(dual, abs(zuu[t, i]))
-            dual = max(dual, -zul[t, i], -zuu[t, i])
-            if nuE != 0.0:
-                sub = max(sub, abs(g[t, i]) - 1.0)
-                comp = max(comp, abs(nuE * (abs(ui) - g[t, i] * ui)))
-    for t in range(1, T + 1):
-        for i in range(n):
-            xi = x[t, i]
-            if math.isfinite(xlo[t, i]):
-                prim = max(prim, xlo[t, i] - xi)
-                comp = max(comp, abs(zxl[t, i] * (xi - xlo[t, i])))
-            else:
-                dual = max(dual, abs(zxl[t, i]))
-            if math.isfinite(xhi[t, i]):
-                prim = max(prim, xi - xhi[t, i])
-                comp = max(comp, abs(zxu[t, i] * (xhi[t, i] - xi)))
-            else:
-                dual = max(dual, abs(zxu[t, i]))
-            dual = max(dual, -zxl[t, i], -zxu[t, i])
-    if math.isfinite(E):
         prim = max(prim, l1 - E)
         comp = max(comp, abs(nuE * (E - l1)))
         dual = max(dual, -nuE)
+        viol += max(0.0, l1 - E)
     else:
         dual = max(dual, abs(nuE))
-    return prim, comp, dual, sub
+    kkt = max(max(stat / gs, prim / xs), max(comp / (gs * xs), dual / gs), sub)
+    return kkt, J, viol
 
 
 @njit(cache=True, error_model="numpy")
@@ -138,11 +144,8 @@ def kkt_measure(A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, u, lam, zul, zuu, zx
     ``max(1, largest term of the stationarity equations)`` and ``xs`` is
     ``max(1, largest |u|, |x| or finite bound)``.
     """
-    _rollout(A, B, c, x0, u, x)
-    stat, gs, xs = _stationarity(A, B, Q2, R2, ulo, uhi, xlo, xhi, E, u, lam, zul, zuu, zxl, zxu,
-                                 nuE, g, x)  # fmt: skip
-    prim, comp, dual, sub = _violations(ulo, uhi, xlo, xhi, E, u, zul, zuu, zxl, zxu, nuE, g, x)
-    return max(stat / gs, prim / xs, comp / (gs * xs), dual / gs, sub)
+    return certificate(A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, u, lam, zul, zuu, zxl, zxu,
+                       nuE, g, x)[0]  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy")

@@ -16,10 +16,9 @@ __all__ = ["polish_on", "polish_solve", "polish_workspace"]
 
 
 @njit(cache=True, error_model="numpy")
-def _fixed_values(ucode, ulo, uhi):
-    """The value of each fixed input entry (0 where free or held at zero)."""
+def _fixed_values(ucode, ulo, uhi, ufix):
+    """Write the value of each fixed input entry into ``ufix`` (0 where free or held at zero)."""
     T, m = ucode.shape
-    ufix = np.zeros((T, m))
     for t in range(T):
         for i in range(m):
             cd = ucode[t, i]
@@ -27,7 +26,8 @@ def _fixed_values(ucode, ulo, uhi):
                 ufix[t, i] = ulo[t, i]
             elif cd == 2:
                 ufix[t, i] = uhi[t, i]
-    return ufix
+            else:
+                ufix[t, i] = 0.0
 
 
 @njit(cache=True, error_model="numpy")
@@ -140,12 +140,22 @@ def _box_multipliers(B, R2, ulo, uhi, ucode, gsign, ufix, has_row_E, u, lam, nuE
 
 @njit(cache=True, error_model="numpy")
 def polish_workspace(T, n, m, nrow):
-    """Arrays for `polish_on`: the factor ``(P, Huu, Lc, Kg, Acl, pv, kv)``, ``nrow`` responses."""
+    """Arrays for `polish_on`: ``(fac, coup, work)``.
+
+    ``fac = (P, Huu, Lc, Kg, Acl, pv, kv)`` is the factor, ``coup = (U, X, L)``
+    the responses to ``nrow`` coupling rows, and ``work = (u, x, lam, zul, zuu,
+    zxl, zxu, g, ufix, zx, zu)`` the outputs (overwritten by every call), the
+    fixed values and two zero arrays of shapes ``(T + 1, n)`` and ``(T, m)`` that
+    `polish_on` reads as zero weights and zero linear terms (they must stay zero).
+    """
     fac = (np.empty((T + 1, n, n)), np.empty((T, m, m)), np.empty((T, m, m)),
            np.empty((T, m, n)), np.empty((T, n, n)), np.empty((T + 1, n)),
            np.empty((T, m)))  # fmt: skip
     coup = (np.empty((nrow, T, m)), np.empty((nrow, T + 1, n)), np.zeros((nrow, T + 1, n)))
-    return fac, coup
+    work = (np.empty((T, m)), np.empty((T + 1, n)), np.empty((T + 1, n)), np.empty((T, m)),
+            np.empty((T, m)), np.empty((T + 1, n)), np.empty((T + 1, n)), np.empty((T, m)),
+            np.empty((T, m)), np.zeros((T + 1, n)), np.zeros((T, m)))  # fmt: skip
+    return fac, coup, work
 
 
 @njit(cache=True, error_model="numpy")
@@ -160,38 +170,20 @@ def polish_solve(
     (flat index into the ``(T+1, n)`` states); ``row_sgn`` tells a lower (-1) from an
     upper (+1) bound.
 
-    Returns ``(ok, u, x, lam, zul, zuu, zxl, zxu, nuE, g)``; ``ok`` is False if a
-    factorisation failed (degenerate active set).
+    Returns ``(ok, u, x, lam, zul, zuu, zxl, zxu, nuE, g)`` in new arrays; ``ok``
+    is False if a factorisation failed (degenerate active set).
     """
     T, m = ulo.shape
-    fac, coup = polish_workspace(T, A.shape[0], m, row_idx.shape[0] + (1 if energy_row else 0))
+    nrow = row_idx.shape[0] + (1 if energy_row else 0)
+    fac, coup, work = polish_workspace(T, A.shape[0], m, nrow)
     return polish_on(A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, energy_row, row_idx,
-                     row_sgn, row_h, fac, coup, False)  # fmt: skip
+                     row_sgn, row_h, fac, coup, work, False)  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy")
-def polish_on(A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, energy_row, row_idx, row_sgn,
-              row_h, fac, coup, factored):  # fmt: skip
-    """`polish_solve` on the workspace of `polish_workspace`.
-
-    With ``factored`` the workspace already holds the factor and the responses of
-    this active set (the same ``ucode``, ``gsign`` and rows), so only the
-    right-hand side is solved; otherwise both are computed into it.
-    """
-    T, m = ulo.shape
-    n = A.shape[0]
-    fixed = ucode != 0
-    ufix = _fixed_values(ucode, ulo, uhi)
-    P, Huu, Lc, Kg, Acl, pv, kv = fac
-    wx, wu = np.zeros((T + 1, n)), np.zeros((T, m))
-    u, x, lam = np.empty((T, m)), np.empty((T + 1, n)), np.zeros((T + 1, n))
-    zul, zuu, g = np.zeros((T, m)), np.zeros((T, m)), np.zeros((T, m))
-    zxl, zxu = np.zeros((T + 1, n)), np.zeros((T + 1, n))
-    nuE = 0.0
-    if not factored and not riccati_factor(A, B, Q2, R2, wx, wu, fixed, P, Huu, Lc, Kg, Acl):
-        return (False, u, x, lam, zul, zuu, zxl, zxu, nuE, g)
-    riccati_solve(A, B, R2, wu, fixed, ufix, P, Huu, Lc, Kg, Acl, np.zeros((T + 1, n)),
-                  np.zeros((T, m)), c, x0, pv, kv, x, u, lam)  # fmt: skip
+def _energy_rhs(E, energy_row, fixed, ufix):
+    """``(has_row_E, dE)``: whether the energy row has a free entry, and its right-hand side."""
+    T, m = fixed.shape
     has_row_E = False
     dE = E
     if energy_row:
@@ -201,24 +193,62 @@ def polish_on(A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, energy_row, row_id
                     dE -= abs(ufix[t, i])
                 else:
                     has_row_E = True
+    return has_row_E, dE
+
+
+@njit(cache=True, error_model="numpy")
+def polish_on(A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, energy_row, row_idx, row_sgn,
+              row_h, fac, coup, work, factored):  # fmt: skip
+    """`polish_solve` on the workspace of `polish_workspace` (the outputs are its arrays).
+
+    With ``factored`` the workspace already holds the factor and the responses of
+    this active set (the same ``ucode``, ``gsign`` and rows), so only the
+    right-hand side is solved; otherwise both are computed into it.
+    """
+    fixed = ucode != 0
+    u, x, lam, zul, zuu, zxl, zxu, g, ufix, zx, zu = work
+    _fixed_values(ucode, ulo, uhi, ufix)
+    P, Huu, Lc, Kg, Acl, pv, kv = fac
+    zul[:, :] = 0.0
+    zuu[:, :] = 0.0
+    zxl[:, :] = 0.0
+    zxu[:, :] = 0.0
+    lam[0, :] = 0.0  # row 0 unused (the solve fills rows 1 .. T)
+    nuE = 0.0
+    if not factored and not riccati_factor(A, B, Q2, R2, zx, zu, fixed, P, Huu, Lc, Kg, Acl):
+        return (False, u, x, lam, zul, zuu, zxl, zxu, nuE, g)
+    riccati_solve(A, B, R2, zu, fixed, ufix, P, Huu, Lc, Kg, Acl, zx, zu, c, x0, pv, kv, x, u,
+                  lam)  # fmt: skip
+    has_row_E, dE = _energy_rhs(E, energy_row, fixed, ufix)
     if row_idx.shape[0] + (1 if has_row_E else 0) > 0:
         if not factored:
-            _coupling_solves(A, B, R2, wu, fixed, fac, gsign, has_row_E, row_idx, coup)
+            _coupling_solves(A, B, R2, zu, fixed, fac, gsign, has_row_E, row_idx, coup)
         Uj, Xj, Lj = coup
         ok, nus = _coupling_multipliers(u, x, fixed, gsign, has_row_E, dE, row_idx, row_h, Uj, Xj)
         if not ok:
             return (False, u, x, lam, zul, zuu, zxl, zxu, nuE, g)
         off = 1 if has_row_E else 0
+        _add_responses(nus, Uj, Xj, Lj, u, x, lam)
         for r in range(nus.shape[0]):
-            nu = nus[r]
-            u += nu * Uj[r]
-            x += nu * Xj[r]
-            lam += nu * Lj[r]
             if r < off:
-                nuE = nu
+                nuE = nus[r]
             elif row_sgn[r - off] > 0:
-                zxu.reshape(-1)[row_idx[r - off]] = nu
+                zxu.reshape(-1)[row_idx[r - off]] = nus[r]
             else:
-                zxl.reshape(-1)[row_idx[r - off]] = -nu
+                zxl.reshape(-1)[row_idx[r - off]] = -nus[r]
     _box_multipliers(B, R2, ulo, uhi, ucode, gsign, ufix, has_row_E, u, lam, nuE, zul, zuu, g)
     return (True, u, x, lam, zul, zuu, zxl, zxu, nuE, g)
+
+
+@njit(cache=True, error_model="numpy")
+def _add_responses(nus, Uj, Xj, Lj, u, x, lam):
+    """``u += sum_r nu_r U_r`` and the same for ``x`` and ``lam``, in place."""
+    uf, xf, lf = u.reshape(-1), x.reshape(-1), lam.reshape(-1)
+    for r in range(nus.shape[0]):
+        nu = nus[r]
+        Uf, Xf, Lf = Uj[r].reshape(-1), Xj[r].reshape(-1), Lj[r].reshape(-1)
+        for k in range(uf.shape[0]):
+            uf[k] += nu * Uf[k]
+        for k in range(xf.shape[0]):
+            xf[k] += nu * Xf[k]
+            lf[k] += nu * Lf[k]

@@ -11,7 +11,7 @@ import math
 import numpy as np
 from numba import njit
 
-from battery_adv_env.control.qp.kkt import kkt_measure, objective_violation
+from battery_adv_env.control.qp.kkt import certificate
 from battery_adv_env.control.qp.status import (
     CODE_FAILED,
     CODE_INACCURATE,
@@ -71,13 +71,12 @@ def finish(A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, u, lam, zul, zuu, zxl, zx
     T, _m = u.shape
     n = A.shape[0]
     x = np.empty((T + 1, n))
-    kkt = kkt_measure(
+    kkt, obj, viol = certificate(
         A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, u, lam, zul, zuu, zxl, zxu, nuE, g, x
     )
     code = CODE_OPTIMAL if kkt <= KKT_OPTIMAL else CODE_INACCURATE
     if not math.isfinite(kkt):
         code = CODE_FAILED
-    obj, viol = objective_violation(Q2, R2, xlo, xhi, E, u, x)
     return (code, iters, u, x, lam, zul, zuu, zxl, zxu, nuE, g, kkt, polished, mu, obj, viol)
 
 

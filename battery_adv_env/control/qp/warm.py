@@ -10,19 +10,19 @@ optimum as a cold solve.
 
 At the paper's sizes a solve takes tens of microseconds, so what it costs to
 call matters: the problem data travel as two flat arrays (`pack_problem`), the
-active set as two more, and the result is written into one flat buffer
-(`result_views` reads it), with the factor cache: a call passes eight arrays and boxes a few
-scalars.
+active set as two more, the kept factorisations as one, and the result is
+written into one flat buffer (`result_views` reads it): a call passes eight
+arrays and boxes a few scalars.
 
 Layouts (row-major, shapes as in `battery_adv_env.control.qp.ipm.solve_mpc`):
 ``idata = [T, n, m, p, nc, kind (nc), idx (nc), fixed (T m)]``, ``fdata = [E,
 gain, limit, A, B, C, Q2, R2, ulo, uhi, xlo, xhi, sgn (nc), h (nc), esg]``;
 state ``state_i = [ucode (T m), xact (nc)]``, ``state_f = [gsign (T m), energy
-row binds, tol_p, tol_d, the factor cache holds this active set]`` and the factor
-cache ``[P, Huu, Lc, Kg, Acl, pv, kv, U_E, X_E, L_E]`` (`new_state`; the factor of
-the last active set without active state rows, and its energy-row response);
-result buffer ``[u, g, zul, zuu (T m each), x ((T + 1) n), lam, zxl, zxu (T n
-each, for x_1 .. x_T)]``.
+row binds, tol_p, tol_d, unused]`` and the cache ``[the factorisations of the
+last active sets without active state rows (`~battery_adv_env.control.qp.factor_cache`),
+ufix, zx, zu (the scratch of `polish_workspace`)]`` (`new_state`); result
+buffer ``[u, g, zul, zuu (T m each), x, lam, zxl, zxu ((T + 1) n each; row 0 of
+the last three unused)]``, where the rounds write their point directly.
 """
 
 from __future__ import annotations
@@ -33,7 +33,8 @@ import numpy as np
 from numba import njit
 
 from battery_adv_env.control.qp.active_set import active_set_rounds_on
-from battery_adv_env.control.qp.kkt import kkt_measure, objective_violation
+from battery_adv_env.control.qp.factor_cache import cache_size, cache_slots, slot_count
+from battery_adv_env.control.qp.kkt import certificate
 from battery_adv_env.control.qp.result import epigraph_entries, forcing_term
 from battery_adv_env.control.qp.status import (
     CODE_BAD_INPUT,
@@ -84,32 +85,38 @@ def pack_problem(
 
 def result_size(T: int, n: int, m: int) -> int:
     """Length of the result buffer of `warm_solve`."""
-    return 4 * T * m + (T + 1) * n + 3 * T * n
+    return 4 * T * m + 4 * (T + 1) * n
 
 
 def new_state(T: int, n: int, m: int, nc: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Empty state arrays ``(state_i, state_f, cache)`` for `record_active_set` / `warm_solve`."""
-    size = (T + 1) * n * n + 2 * T * m * m + T * m * n + T * n * n + (T + 1) * n + T * m
-    size += T * m + 2 * (T + 1) * n
-    return np.zeros(T * m + nc, dtype=np.int64), np.zeros(T * m + 4), np.zeros(size)
+    slots = cache_size(T, n, m)
+    cache = np.zeros(slots + 2 * T * m + (T + 1) * n)
+    cache[0] = slot_count(T, n, m)
+    return np.zeros(T * m + nc, dtype=np.int64), np.zeros(T * m + 4), cache
 
 
 @njit(cache=True, error_model="numpy")
 def _cache_views(cache, T, n, m):
-    """The factor workspace ``(fac, coup)`` (as `polish_workspace` makes) inside ``cache``."""
-    shapes = ((T + 1) * n * n, T * m * m, T * m * m, T * m * n, T * n * n, (T + 1) * n, T * m,
-              T * m, (T + 1) * n, (T + 1) * n)  # fmt: skip
-    o = np.empty(len(shapes) + 1, dtype=np.int64)
-    o[0] = 0
-    for i in range(len(shapes)):
-        o[i + 1] = o[i] + shapes[i]
-    fac = (cache[o[0] : o[1]].reshape((T + 1, n, n)), cache[o[1] : o[2]].reshape((T, m, m)),
-           cache[o[2] : o[3]].reshape((T, m, m)), cache[o[3] : o[4]].reshape((T, m, n)),
-           cache[o[4] : o[5]].reshape((T, n, n)), cache[o[5] : o[6]].reshape((T + 1, n)),
-           cache[o[6] : o[7]].reshape((T, m)))  # fmt: skip
-    coup = (cache[o[7] : o[8]].reshape((1, T, m)), cache[o[8] : o[9]].reshape((1, T + 1, n)),
-            cache[o[9] : o[10]].reshape((1, T + 1, n)))  # fmt: skip
-    return fac, coup
+    """``(slots, (ufix, zx, zu))``: the kept factorisations, the scratch of `polish_workspace`."""
+    slots = cache_slots(cache, T, n, m)
+    o = cache.shape[0] - 2 * T * m - (T + 1) * n
+    extra = (cache[o : o + T * m].reshape((T, m)),
+             cache[o + T * m : o + T * m + (T + 1) * n].reshape((T + 1, n)),
+             cache[o + T * m + (T + 1) * n :].reshape((T, m)))  # fmt: skip
+    return slots, extra
+
+
+@njit(cache=True, error_model="numpy")
+def _buffer_views(buf, T, n, m):
+    """``(u, g, zul, zuu)`` of shape ``(T, m)``, ``(x, lam, zxl, zxu)`` of ``(T + 1, n)``."""
+    k, s = T * m, (T + 1) * n
+    return (buf[:k].reshape((T, m)), buf[k : 2 * k].reshape((T, m)),
+            buf[2 * k : 3 * k].reshape((T, m)), buf[3 * k : 4 * k].reshape((T, m)),
+            buf[4 * k : 4 * k + s].reshape((T + 1, n)),
+            buf[4 * k + s : 4 * k + 2 * s].reshape((T + 1, n)),
+            buf[4 * k + 2 * s : 4 * k + 3 * s].reshape((T + 1, n)),
+            buf[4 * k + 3 * s : 4 * k + 4 * s].reshape((T + 1, n)))  # fmt: skip
 
 
 def result_views(buf: np.ndarray, T: int, n: int, m: int) -> tuple[np.ndarray, ...]:
@@ -120,7 +127,7 @@ def result_views(buf: np.ndarray, T: int, n: int, m: int) -> tuple[np.ndarray, .
     """
     k, s = 4 * T * m, (T + 1) * n
     u, g, zul, zuu = buf[:k].reshape(4, T, m)
-    lam, zxl, zxu = buf[k + s :].reshape(3, T, n)
+    lam, zxl, zxu = buf[k + s :].reshape(3, T + 1, n)[:, 1:]
     return u, g, zul, zuu, buf[k : k + s].reshape(T + 1, n), lam, zxl, zxu
 
 
@@ -213,7 +220,6 @@ def record_active_set(fdata, idata, u, x, lam, zul, zuu, zxl, zxu, nuE, state_i,
     state_f[T * m] = 1.0 if e_act else 0.0
     state_f[T * m + 1] = tol
     state_f[T * m + 2] = 1e-9 * gs
-    state_f[T * m + 3] = 0.0  # the factor cache is not of this active set
 
 
 @njit(cache=True, error_model="numpy")
@@ -234,27 +240,28 @@ def warm_solve(fdata, idata, x0, S, state_i, state_f, cache, max_rounds, buf):
     ucode = state_i[: T * m].reshape((T, m))
     gsign = state_f[: T * m].reshape((T, m))
     xact = state_i[T * m : T * m + nc] != 0
-    fac, coup = _cache_views(cache, T, n, m)
+    slots, (ufix, zx, zu) = _cache_views(cache, T, n, m)
+    bu, bg, bzul, bzuu, bx, blam, bzxl, bzxu = _buffer_views(buf, T, n, m)
+    work = (bu, bx, blam, bzul, bzuu, bzxl, bzxu, bg, ufix, zx, zu)
     # stationarity tolerance inf: the full KKT test below decides acceptance
     res = active_set_rounds_on(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn, h, epi,
                                ucode, gsign, xact, state_f[T * m] != 0.0, state_f[T * m + 1],
-                               state_f[T * m + 2], max_rounds, np.inf, fac, coup,
-                               True, state_f[T * m + 3] != 0.0)  # fmt: skip
-    ok, u, _x, lam, zul, zuu, zxl, zxu, nuE, g, rounds, e_act, cached = res
+                               state_f[T * m + 2], max_rounds, np.inf, slots, work,
+                               True)  # fmt: skip
+    ok, u, _x, lam, zul, zuu, zxl, zxu, nuE, g, rounds, e_act = res
     state_f[T * m] = 1.0 if e_act else 0.0
-    state_f[T * m + 3] = 1.0 if (ok and cached) else 0.0
+    rows = 0
     for j in range(nc):
         state_i[T * m + j] = 1 if xact[j] else 0
+        rows += 1 if xact[j] else 0
     if not ok:
         return CODE_FAILED, rounds, nuE, np.inf, np.inf, np.inf
-    k, s, r = T * m, (T + 1) * n, T * n
-    for q, arr in enumerate((u, g, zul, zuu)):
-        buf[q * k : (q + 1) * k] = arr.reshape(-1)
-    for q, arr in enumerate((lam, zxl, zxu)):
-        buf[4 * k + s + q * r : 4 * k + s + (q + 1) * r] = arr[1:].reshape(-1)
-    x = buf[4 * k : 4 * k + s].reshape((T + 1, n))
-    kkt = kkt_measure(A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, u, lam, zul, zuu, zxl, zxu,
-                      nuE, g, x)  # fmt: skip
+    if rows > 0:  # the last round ran on new arrays (`polish_solve`): copy its point
+        for dst, src in ((bu, u), (bg, g), (bzul, zul), (bzuu, zuu)):
+            dst[:, :] = src
+        for dst, src in ((blam, lam), (bzxl, zxl), (bzxu, zxu)):
+            dst[:, :] = src
+    kkt, obj, viol = certificate(A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, bu, blam, bzul, bzuu,
+                                 bzxl, bzxu, nuE, bg, bx)  # fmt: skip
     code = CODE_OPTIMAL if kkt <= KKT_OPTIMAL else CODE_INACCURATE
-    obj, viol = objective_violation(Q2, R2, xlo, xhi, E, u, x)
     return code, rounds, nuE, kkt, obj, viol
