@@ -22,18 +22,21 @@ import numpy as np
 from agents.adversary_env import make_adversary_env
 from agents.curves import plot_learning_curve
 from agents.evaluation import evaluate_model
-from agents.policies import POLICY_PATH
+from agents.policies import POLICY_PATH, SQUASHED_POLICY_PATH
 from agents.training import check_algo, learn_and_save, prepare_run
 from battery_adv_env._validation import check_positive_int
 
 __all__ = ["TrainResult", "default_hyperparams", "train_adversary"]
 
 
-def default_hyperparams(algo: str, mode: str = "one_shot") -> dict[str, Any]:
+def default_hyperparams(
+    algo: str, mode: str = "one_shot", action_map: str | None = None
+) -> dict[str, Any]:
     """Return the keyword arguments of the SB3 constructor used by default.
 
-    PPO (the recommended algorithm): `TanhMeanPolicy`, minibatches of 64, 10
-    epochs, a learning rate decaying linearly from 3e-4 to 3e-5 over the run
+    PPO (the recommended algorithm): `TanhMeanPolicy` (`SquashedGaussianPolicy`
+    for the "stretch" action map, which undoes its squashing), minibatches of
+    64, 10 epochs, a learning rate decaying linearly from 3e-4 to 3e-5 over the run
     ("lr_decay", which `train_adversary` turns into SB3's ``LinearSchedule``:
     the late, small steps settle the policy's direction).
 
@@ -49,9 +52,11 @@ def default_hyperparams(algo: str, mode: str = "one_shot") -> dict[str, Any]:
       and flat around the untrained policy, which learned nothing (PJM, 15k
       steps: mean episode reward 0.27 -> 0.25; ``gamma = 0``: 0.29 -> 1.6).
       The myopic policy is the greedy closed-loop attack (it pushes every
-      applied action the most), a consistent push whose cost compounds: at
-      100k steps (6-8 min on one core) 75-79 % (PJM) and 93 % (ARIMA) of the
-      white-box closed-loop attack's increase at the two smaller budgets.
+      applied action the most), a consistent push whose cost compounds. With
+      the sequential ids' "stretch" map and `SquashedGaussianPolicy`, 100k
+      steps (6.5-7.5 min on one core) reach 96-97 % (PJM) and 99 % (ARIMA) of
+      the white-box closed-loop attack's increase at the two smaller budgets
+      (the "sphere" map with `TanhMeanPolicy`: 75-79 % and 93 %).
 
     SAC / TD3: SB3's defaults with 1000 warm-up steps (TD3 adds Gaussian
     exploration noise of 0.1, set in `train_adversary`).
@@ -59,6 +64,7 @@ def default_hyperparams(algo: str, mode: str = "one_shot") -> dict[str, Any]:
     Args:
         algo: "ppo", "sac" or "td3".
         mode: "one_shot" or "sequential".
+        action_map: the env's action map (None: not "stretch").
 
     Returns:
         A new dict (the policy under "policy", a class or ``"module:name"``).
@@ -69,6 +75,8 @@ def default_hyperparams(algo: str, mode: str = "one_shot") -> dict[str, Any]:
     Example:
         >>> default_hyperparams("ppo")["n_steps"]
         256
+        >>> default_hyperparams("ppo", "sequential", "stretch")["policy"]
+        'agents.policies:SquashedGaussianPolicy'
     """
     check_algo(algo)
     if algo == "ppo":
@@ -83,6 +91,8 @@ def default_hyperparams(algo: str, mode: str = "one_shot") -> dict[str, Any]:
         }
         if mode == "sequential":
             params.update(n_steps=512, gamma=0.0, policy_kwargs={"log_std_init": -2.0})
+        if action_map == "stretch":
+            params["policy"] = SQUASHED_POLICY_PATH
         return params
     return {"policy": "MlpPolicy", "learning_starts": 1000, "gamma": 0.99}
 
@@ -116,7 +126,7 @@ def _build_model(algo: str, env: Any, base: Any, seed: int, out: Path, hyperpara
     """The SB3 model of ``algo`` on ``env`` (``base`` its `AdversaryEnv`) with the overrides."""
     from agents._extras import algo_class
 
-    params = default_hyperparams(algo, base.mode)
+    params = default_hyperparams(algo, base.mode, base.action_map)
     params.update(dict(hyperparams or {}))
     policy = params.pop("policy")
     decay = params.pop("lr_decay", None)
@@ -226,7 +236,7 @@ def train_adversary(
         victim: "lqr" or "mpc" (None: the id's).
         target: "cost", "max_u", "min_u" or "l1_u" (None: the id's).
         mode: "one_shot" or "sequential" (None: the id's).
-        action_map: "sphere", "ball" or "peak" (None: the id's).
+        action_map: "sphere", "ball", "peak" or "stretch" (None: the id's).
         seed: seeds the algorithm and the envs (>= 0; training env ``i`` gets ``seed + i``).
         eval_freq: steps between evaluations (default ``timesteps // 20``;
             ``timesteps // 5`` in sequential mode, whose episodes cost ``2 T``

@@ -1,9 +1,11 @@
-"""PPO policies of the adversary: `TanhMeanPolicy` (MLP) and `ConvScorePolicy` (1-D conv).
+"""PPO policies of the adversary: `TanhMeanPolicy`, `SquashedGaussianPolicy`, `ConvScorePolicy`.
 
 `TanhMeanPolicy` is SB3's MLP actor-critic with the Gaussian's mean squashed
-by ``tanh``. `ConvScorePolicy` is its translation-equivariant variant for the
-"peak" action map: a 1-D convolution over the forecast window scores every
-time step (see `agents.conv_policy`). The classes are built on first access
+by ``tanh``. `SquashedGaussianPolicy` squashes the whole Gaussian sample
+(noise included) by ``tanh``, for the "stretch" action map. `ConvScorePolicy`
+is the translation-equivariant variant of `TanhMeanPolicy` for the "peak"
+action map: a 1-D convolution over the forecast window scores every time step
+(see `agents.conv_policy`). The classes are built on first access
 (importing this module needs no torch).
 SB3 stores the policy class by reference in a saved model; models saved
 before this module existed name it ``agents.train.TanhMeanPolicy``, which
@@ -17,7 +19,9 @@ from typing import Any
 __all__ = [  # noqa: F822 (created by __getattr__)
     "CONV_POLICY_PATH",
     "POLICY_PATH",
+    "SQUASHED_POLICY_PATH",
     "ConvScorePolicy",
+    "SquashedGaussianPolicy",
     "TanhMeanPolicy",
 ]
 
@@ -25,6 +29,8 @@ __all__ = [  # noqa: F822 (created by __getattr__)
 POLICY_PATH = "agents.policies:TanhMeanPolicy"
 #: The ``"module:name"`` reference of `ConvScorePolicy` in hyperparameters.
 CONV_POLICY_PATH = "agents.policies:ConvScorePolicy"
+#: The ``"module:name"`` reference of `SquashedGaussianPolicy` in hyperparameters.
+SQUASHED_POLICY_PATH = "agents.policies:SquashedGaussianPolicy"
 
 
 def _tanh_mean_policy() -> type:
@@ -56,6 +62,44 @@ def _tanh_mean_policy() -> type:
     return TanhMeanPolicy
 
 
+def _squashed_gaussian_policy() -> type:
+    """Build `SquashedGaussianPolicy` (SB3's MLP actor-critic, action ``tanh(N(mean, std))``)."""
+    from agents._extras import require_sb3
+
+    require_sb3()
+    from stable_baselines3.common.distributions import SquashedDiagGaussianDistribution
+    from stable_baselines3.common.policies import ActorCriticPolicy
+    from stable_baselines3.common.preprocessing import get_action_dim
+
+    class SquashedGaussianPolicy(ActorCriticPolicy):
+        """PPO's MLP policy whose Gaussian sample is squashed into ``(-1, 1)`` by ``tanh``.
+
+        The action ``a = tanh(z)``, ``z ~ N(mean, std)`` never leaves the box,
+        so SB3 clips nothing. With the "stretch" action map (``atanh`` then the
+        sphere map) the perturbation's direction is that of ``z``: the mean may
+        grow along its direction to shrink the direction's relative noise, and
+        the ratios of its entries survive (under `TanhMeanPolicy` with the
+        "sphere" map the growing entries saturate at the box's edge one after
+        another and the direction flattens). The deterministic action is
+        ``tanh(mean)``. The log-probability carries SB3's ``tanh`` correction;
+        the entropy has no closed form (PPO then estimates it from the
+        log-probabilities).
+        """
+
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            kwargs.pop("squash_output", None)  # SB3 accepts True only with gSDE
+            super().__init__(*args, **kwargs)
+            self._squash_output = True  # predict() maps [-1, 1] to the box instead of clipping
+
+        def _build(self, lr_schedule: Any) -> None:
+            self.action_dist = SquashedDiagGaussianDistribution(get_action_dim(self.action_space))
+            super()._build(lr_schedule)
+
+    SquashedGaussianPolicy.__module__ = __name__
+    SquashedGaussianPolicy.__qualname__ = "SquashedGaussianPolicy"
+    return SquashedGaussianPolicy
+
+
 def _conv_score_policy() -> type:
     from agents.conv_policy import conv_score_policy
 
@@ -66,7 +110,11 @@ def _conv_score_policy() -> type:
 
 
 _LAZY: dict[str, type] = {}
-_BUILDERS = {"TanhMeanPolicy": _tanh_mean_policy, "ConvScorePolicy": _conv_score_policy}
+_BUILDERS = {
+    "TanhMeanPolicy": _tanh_mean_policy,
+    "SquashedGaussianPolicy": _squashed_gaussian_policy,
+    "ConvScorePolicy": _conv_score_policy,
+}
 
 
 def __getattr__(name: str) -> Any:

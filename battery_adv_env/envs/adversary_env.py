@@ -152,7 +152,7 @@ class AdversaryEnv(gym.Env[np.ndarray, np.ndarray]):
     - ``target``: "cost" (default), "max_u", "min_u" or "l1_u".
     - ``delta``: the budget, > 0 (default 1.0). ``norm``: "l2" (default), "linf", "l1".
     - ``mode``: "one_shot" (default) or "sequential".
-    - ``action_map``: "sphere" (default), "ball" or "peak".
+    - ``action_map``: "sphere" (default), "ball", "peak" or "stretch".
     - ``reward_scale``: a positive float, or None (default; sequential: then
       ``relative_reward`` is True and ``reward_scale`` NaN until a ``reset``).
     - ``obs_loc``, ``obs_scale``, ``obs_clip``: the observation's normalisation

@@ -28,6 +28,7 @@ _SPECS: dict[str, dict[str, Any]] = {
         "target": "cost",
         "delta": 1.0,
         "mode": "sequential",
+        "action_map": "stretch",
         "obs_loc": 1.0,
         "obs_scale": 2.0,
     },
@@ -46,6 +47,7 @@ _SPECS: dict[str, dict[str, Any]] = {
         "target": "cost",
         "delta": 7.0,
         "mode": "sequential",
+        "action_map": "stretch",
         "obs_loc": 15.5,
         "obs_scale": 2.6,
     },
@@ -69,10 +71,13 @@ def register_adversary_envs() -> None:
 
     Observations are normalised with ``obs_loc = 1, obs_scale = 2`` (ARIMA) and
     ``obs_loc = 15.5, obs_scale = 2.6`` (AEP load in GW: its mean and standard
-    deviation, rounded). Any `AdversaryEnv` argument given to ``gymnasium.make``
-    overrides these (e.g. ``victim="mpc", target="max_u"``; ``env_kwargs`` for
-    the inner env, such as the PJM ``data_path``). The envs end their episodes
-    themselves, so no ``max_episode_steps`` is set.
+    deviation, rounded). The sequential ids use the "stretch" action map (the
+    sphere map of ``atanh(action)``; `agents` trains it with a ``tanh``-squashed
+    Gaussian policy, so no action is ever clipped), the one-shot ids "sphere".
+    Any `AdversaryEnv` argument given to ``gymnasium.make`` overrides these
+    (e.g. ``victim="mpc", target="max_u"``; ``env_kwargs`` for the inner env,
+    such as the PJM ``data_path``). The envs end their episodes themselves, so
+    no ``max_episode_steps`` is set.
 
     Example:
         >>> import gymnasium as gym
@@ -81,6 +86,8 @@ def register_adversary_envs() -> None:
         >>> env = gym.make("BatteryAdv/AdversaryARIMA-OneShot-v0", delta=0.3)
         >>> env.unwrapped.delta, env.action_space.shape
         (0.3, (50,))
+        >>> gym.make("BatteryAdv/AdversaryARIMA-Sequential-v0").unwrapped.action_map
+        'stretch'
     """
     for env_id, kwargs in _SPECS.items():
         if env_id not in gym.registry:

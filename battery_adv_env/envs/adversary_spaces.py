@@ -18,6 +18,7 @@ from battery_adv_env.envs.adversary_basis import peak_direction
 __all__ = [
     "ACTION_MAPS",
     "NORMS",
+    "STRETCH_LIMIT",
     "check_delta",
     "check_norm",
     "flat_observation",
@@ -25,7 +26,10 @@ __all__ = [
 ]
 
 #: How an action in ``[-1, 1]^k`` becomes a perturbation (see `perturbation_from_action`).
-ACTION_MAPS = ("sphere", "ball", "peak")
+ACTION_MAPS = ("sphere", "ball", "peak", "stretch")
+#: "stretch" clips the action to ``[-STRETCH_LIMIT, STRETCH_LIMIT]`` before ``atanh``
+#: (one float32 ulp inside the box: ``atanh`` stays below 8.4).
+STRETCH_LIMIT = 1.0 - float(np.finfo(np.float32).eps)
 
 _ORD = {"l2": 2, "linf": np.inf, "l1": 1}
 #: The attack norms and their ``numpy.linalg.norm`` orders.
@@ -96,6 +100,16 @@ def perturbation_from_action(
     score per forecast entry, and the perturbation a localised push of the
     forecast around the highest score (``rows`` time steps, time-major).
 
+    ``"stretch"``: the sphere map of ``u = atanh(a)`` (``a`` clipped to
+    ``[-STRETCH_LIMIT, STRETCH_LIMIT]``): ``d = delta * u / ||u||``. It undoes
+    a ``tanh`` squashing of the action, so a policy whose Gaussian lives
+    before the ``tanh`` (`agents.policies.SquashedGaussianPolicy`) reads as
+    an unbounded Gaussian on the sphere map: its mean can grow along its
+    direction (shrinking the direction's relative noise) without ever being
+    clipped, so the ratios of its entries survive. Every point of the sphere
+    is reached (``a = tanh(c u)`` gives ``delta * u`` for any unit ``u`` and
+    ``c > 0`` small enough that no entry reaches the limit).
+
     The result never exceeds the budget: a rounding excess is shrunk away.
 
     Args:
@@ -103,7 +117,7 @@ def perturbation_from_action(
             ``[-1, 1]`` (larger entries are clipped).
         delta: the budget, >= 0.
         norm: "l2", "linf" or "l1".
-        action_map: "sphere", "ball" or "peak".
+        action_map: "sphere", "ball", "peak" or "stretch".
         rows: the time steps of the action ("peak" only; default: every
             entry is one step, ``p = 1``).
 
@@ -127,6 +141,9 @@ def perturbation_from_action(
         >>> d = perturbation_from_action([-1.0, 1.0, -1.0], 3.0, action_map="peak")
         >>> np.round(d / d.max(), 6).tolist(), round(float(np.linalg.norm(d)), 12)
         ([0.5, 1.0, 0.5], 3.0)
+        >>> a = np.tanh([0.3, -0.4])
+        >>> np.round(perturbation_from_action(a, 2.0, action_map="stretch"), 12).tolist()
+        [1.2, -1.6]
     """
     a = np.clip(as_finite_array(action, "action"), -1.0, 1.0)
     delta = check_delta(delta)
@@ -136,6 +153,8 @@ def perturbation_from_action(
     flat = a.reshape(-1)
     if action_map == "peak" and flat.size:
         flat = peak_direction(flat, flat.size if rows is None else rows)
+    elif action_map == "stretch":
+        flat = np.arctanh(np.clip(flat, -STRETCH_LIMIT, STRETCH_LIMIT))
     peak = float(np.max(np.abs(flat))) if flat.size else 0.0
     if peak == 0.0 or delta == 0.0:
         return np.zeros_like(a)
