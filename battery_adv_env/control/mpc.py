@@ -32,7 +32,7 @@ from battery_adv_env.control.base import Controller, Plan
 from battery_adv_env.control.batch import PlanBatch, plan_batch
 from battery_adv_env.control.batch_act import act_batch
 from battery_adv_env.control.mpc_fallback import MPCFallbacks
-from battery_adv_env.control.mpc_warm import WarmStart, kernel_plan, multipliers_of
+from battery_adv_env.control.mpc_warm import WARM_LAYOUT, WarmStart, kernel_plan, multipliers_of
 from battery_adv_env.control.reference import ReferenceProblem
 from battery_adv_env.control.state_sensitivity import FirstActionJacobians, mpc_first_action
 from battery_adv_env.system import InputDrivenSystem
@@ -236,7 +236,10 @@ class MPCController(MPCFallbacks, Controller):
         self._no_rows = np.zeros(0, dtype=np.int64)
         self._trace = np.zeros((0, 6))
         self._opts = qp.default_options()
-        self._warm = WarmStart(
+        self._warm = self._new_warm()
+
+    def _new_warm(self) -> WarmStart:
+        return WarmStart(
             (self._A, self._B, self._C, self._Q2, self._R2, self._ulo, self._uhi, self._xlo,
              self._xhi, self._E, self._kind, self._idx, self._sgn, self._h, self._esg,
              self._fixed),
@@ -252,6 +255,12 @@ class MPCController(MPCFallbacks, Controller):
         state = self.__dict__.copy()
         state["_ref"] = None
         return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """Restore a pickle; a warm start of another array layout (older versions) restarts cold."""
+        self.__dict__.update(state)
+        if getattr(self._warm, "layout", None) != WARM_LAYOUT:
+            self._warm = self._new_warm()
 
     def _reference(self) -> ReferenceProblem:
         if self._ref is None:

@@ -22,10 +22,19 @@ import numpy as np
 from battery_adv_env.control import qp
 from battery_adv_env.control.base import Plan
 
-__all__ = ["WARM_ROUNDS", "KernelMultipliers", "WarmStart", "kernel_plan", "multipliers_of"]
+__all__ = [
+    "WARM_LAYOUT",
+    "WARM_ROUNDS",
+    "KernelMultipliers",
+    "WarmStart",
+    "kernel_plan",
+    "multipliers_of",
+]
 
 #: Active-set rounds a warm start may take before the cold solve takes over.
 WARM_ROUNDS = 12
+#: Version of `WarmStart`'s array layout; a controller unpickled with another rebuilds it.
+WARM_LAYOUT = 2
 
 
 def multipliers_of(lam, zul, zuu, zxl, zxu, nuE, g) -> dict[str, Any]:
@@ -122,9 +131,11 @@ class WarmStart:
         self._dims = (T, n, m)
         self._size = qp.result_size(T, n, m)
         self._shape = (T, p)
+        self._flat = (T,) if p == 1 else (T, p)  # a 1-D forecast is accepted when p == 1
         self._state = qp.new_state(T, n, m, kernel_args[10].size)
         self._valid = False
         self._x0 = np.zeros(n)
+        self.layout = WARM_LAYOUT
 
     def try_plan(self, x0: Any, forecast: Any) -> Plan | None:
         """The warm plan for raw ``plan`` arguments, or None (no state, unusual input, a miss).
@@ -146,16 +157,15 @@ class WarmStart:
             isinstance(forecast, np.ndarray)
             and forecast.dtype == np.float64
             and forecast.flags.c_contiguous
-            and forecast.size == self._shape[0] * self._shape[1]
-            and (forecast.shape == self._shape or forecast.shape == self._shape[:1])
+            and (forecast.shape == self._shape or forecast.shape == self._flat)
         ):
             return None
         T, n, m = self._dims
         buf = np.empty(self._size)
+        S = forecast if forecast.ndim == 2 else forecast.reshape(self._shape)
         code, rounds, nuE, kkt, obj, viol = qp.warm_solve(
-            self._fdata, self._idata, x0v, forecast.reshape(self._shape), *self._state,
-            WARM_ROUNDS, buf,
-        )  # fmt: skip
+            self._fdata, self._idata, x0v, S, *self._state, WARM_ROUNDS, buf
+        )
         if code == qp.CODE_BAD_INPUT:
             return None  # refused before the rounds: the full checks decide, the state is kept
         if code != qp.CODE_OPTIMAL or not math.isfinite(obj):

@@ -173,3 +173,20 @@ def test_warm_start_off_solves_every_plan_cold():
     ctrl = MPCController(PAPER, T, u_min=10.0, u_max=30.0, energy_budget=400.0, warm_start=False)
     for S in _paper_forecasts(T, 3):
         assert not ctrl.plan(1.0, S).info["warm_start"]
+
+
+def test_a_pickled_warm_start_of_another_layout_restarts_cold():
+    """A controller pickled with another warm-start layout plans exactly, cold first."""
+    T = 24
+    ctrl = MPCController(PAPER, T, u_min=10.0, u_max=30.0, energy_budget=400.0)
+    S1, S2, S3 = _paper_forecasts(T, 3)
+    ctrl.plan(1.0, S1)
+    ctrl._warm.layout = 1  # as an older version wrote it
+    clone = pickle.loads(pickle.dumps(ctrl))
+    cold = MPCController(PAPER, T, u_min=10.0, u_max=30.0, energy_budget=400.0, warm_start=False)
+    a = clone.plan(1.0, S2)
+    assert not a.info["warm_start"]
+    np.testing.assert_array_equal(a.u, cold.plan(1.0, S2).u)
+    b = clone.plan(1.0, S3)
+    assert b.info["warm_start"]
+    _assert_same_plan(b, cold.plan(1.0, S3))

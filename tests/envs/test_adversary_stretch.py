@@ -56,8 +56,11 @@ def test_every_direction_is_reached_and_the_budget_is_never_exceeded(u, c, delta
         assert not np.any(d)
         return
     assert size == pytest.approx(delta, rel=1e-12)
-    k = int(np.argmax(np.abs(u)))
-    np.testing.assert_allclose(d, u * (d[k] / u[k]), rtol=1e-9, atol=1e-12 * delta)
+    # atanh(tanh(c u)) = c u, so d = delta u / ||u||, computed on u / max|u| (a tiny u's norm
+    # underflows and the ratio of tiny entries overflows)
+    v = u / np.max(np.abs(u))
+    expected = delta * v / np.linalg.norm(v, ord=ORD[norm])
+    np.testing.assert_allclose(d, expected, rtol=1e-9, atol=1e-12 * delta)
 
 
 def test_the_box_edge_is_clipped_to_a_finite_stretch():

@@ -196,8 +196,15 @@ def active_set_rounds_on(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn
     when it is new, and write their point into ``work`` (of
     `battery_adv_env.control.qp.polish.polish_workspace`).
     """
+    has_x = False  # without state rows the rows' passes are skipped
+    for j in range(kind.shape[0]):
+        if kind[j] == KIND_X:
+            has_x = True
+            break
+    rows = _state_rows(kind, idx, sgn, h, xact)
     for rnd in range(max_rounds):
-        rows = _state_rows(kind, idx, sgn, h, xact)
+        if has_x and rnd > 0:
+            rows = _state_rows(kind, idx, sgn, h, xact)
         if use_cache and rows[0].shape[0] == 0:
             res = _polish_cached(A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, e_act, rows,
                                  slots, work)  # fmt: skip
@@ -219,7 +226,7 @@ def active_set_rounds_on(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn
             if hopeless:
                 return (False, pu, px, plam, zul, zuu, zxl, zxu, nuE, g, rnd + 1, e_act)
             changed = changed or switched
-        if _update_states(kind, idx, sgn, h, xact, px, zxl, zxu, tol_p, tol_d):
+        if has_x and _update_states(kind, idx, sgn, h, xact, px, zxl, zxu, tol_p, tol_d):
             changed = True
         if not changed:  # a caller passing stat_tol = inf runs the full KKT test itself
             ok = stat_tol == np.inf
