@@ -1,8 +1,12 @@
-"""PPO policies of the adversary: `TanhMeanPolicy`, `SquashedGaussianPolicy`, `ConvScorePolicy`.
+"""PPO policies of the adversary: Gaussian (`TanhMeanPolicy`, ...) and categorical choices.
 
 `TanhMeanPolicy` is SB3's MLP actor-critic with the Gaussian's mean squashed
 by ``tanh``. `SquashedGaussianPolicy` squashes the whole Gaussian sample
-(noise included) by ``tanh``, for the "stretch" action map. `ConvScorePolicy`
+(noise included) by ``tanh``, for the "stretch" action map. `PeakChoicePolicy`
+draws one action entry from a categorical distribution (a softmax over the
+entries) and acts with its one-hot vector, for the "peak" action map (which
+only reads the argmax of the action); `ConvChoicePolicy` is its variant whose
+logits are `ConvScorePolicy`'s per-time-step scores. `ConvScorePolicy`
 is the translation-equivariant variant of `TanhMeanPolicy` for the "peak"
 action map: a 1-D convolution over the forecast window scores every time step
 (see `agents.conv_policy`). The classes are built on first access
@@ -17,10 +21,14 @@ from __future__ import annotations
 from typing import Any
 
 __all__ = [  # noqa: F822 (created by __getattr__)
+    "CONV_CHOICE_POLICY_PATH",
     "CONV_POLICY_PATH",
+    "PEAK_CHOICE_POLICY_PATH",
     "POLICY_PATH",
     "SQUASHED_POLICY_PATH",
+    "ConvChoicePolicy",
     "ConvScorePolicy",
+    "PeakChoicePolicy",
     "SquashedGaussianPolicy",
     "TanhMeanPolicy",
 ]
@@ -31,6 +39,10 @@ POLICY_PATH = "agents.policies:TanhMeanPolicy"
 CONV_POLICY_PATH = "agents.policies:ConvScorePolicy"
 #: The ``"module:name"`` reference of `SquashedGaussianPolicy` in hyperparameters.
 SQUASHED_POLICY_PATH = "agents.policies:SquashedGaussianPolicy"
+#: The ``"module:name"`` reference of `PeakChoicePolicy` in hyperparameters.
+PEAK_CHOICE_POLICY_PATH = "agents.policies:PeakChoicePolicy"
+#: The ``"module:name"`` reference of `ConvChoicePolicy` in hyperparameters.
+CONV_CHOICE_POLICY_PATH = "agents.policies:ConvChoicePolicy"
 
 
 def _tanh_mean_policy() -> type:
@@ -100,6 +112,24 @@ def _squashed_gaussian_policy() -> type:
     return SquashedGaussianPolicy
 
 
+def _peak_choice_policy() -> type:
+    from agents.choice_policy import peak_choice_policy
+
+    cls = peak_choice_policy()
+    cls.__module__ = __name__
+    cls.__qualname__ = "PeakChoicePolicy"
+    return cls
+
+
+def _conv_choice_policy() -> type:
+    from agents.choice_policy import conv_choice_policy
+
+    cls = conv_choice_policy(__getattr__("ConvScorePolicy"))
+    cls.__module__ = __name__
+    cls.__qualname__ = "ConvChoicePolicy"
+    return cls
+
+
 def _conv_score_policy() -> type:
     from agents.conv_policy import conv_score_policy
 
@@ -113,6 +143,8 @@ _LAZY: dict[str, type] = {}
 _BUILDERS = {
     "TanhMeanPolicy": _tanh_mean_policy,
     "SquashedGaussianPolicy": _squashed_gaussian_policy,
+    "PeakChoicePolicy": _peak_choice_policy,
+    "ConvChoicePolicy": _conv_choice_policy,
     "ConvScorePolicy": _conv_score_policy,
 }
 

@@ -15,15 +15,19 @@ from typing import Any
 
 from agents.adversary import train_adversary
 from agents.evaluation import ReportSetting, compare_attacks
+from agents.policies import CONV_CHOICE_POLICY_PATH
 from battery_adv_env._validation import check_nonnegative_int, check_positive_int
 
 __all__ = ["REPORT_SETTINGS", "adversary_report", "render_report"]
 
-#: Training steps of the max-u settings ("peak" map, two envs): within 10 minutes on two cores.
-PEAK_TIMESTEPS = 300_000
-#: The max-u settings' PPO: 128 steps per env and update (256 with two envs), a
-#: narrow initial exploration of the scores of the "peak" map.
-_PEAK_HYPERPARAMS = {"n_steps": 128, "policy_kwargs": {"log_std_init": -2.0}}
+#: Training steps of the max-u settings ("peak" map, two envs), within 10 minutes on two cores:
+#: `ConvChoicePolicy` (a categorical choice of the bump's time, its logits a convolution's
+#: per-step scores) reaches 97.8 % (PJM) and 94.6 % (ARIMA) of PGD's increase in 40k steps,
+#: 6.5-7 min under load (`TanhMeanPolicy` on the scores: 80.6 % / 94.3 % in 300k, 27 min; its
+#: noisy scores' argmax settled on a few fixed times whatever the series).
+PEAK_TIMESTEPS = 40_000
+#: The max-u settings' PPO: the conv choice policy, 128 steps per env and update (256 in all).
+_PEAK_HYPERPARAMS = {"policy": CONV_CHOICE_POLICY_PATH, "n_steps": 128}
 
 #: The settings of `adversary_report`.
 REPORT_SETTINGS: dict[str, ReportSetting] = {
