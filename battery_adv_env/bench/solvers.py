@@ -31,10 +31,8 @@ import numpy as np
 import scipy.linalg
 
 from battery_adv_env._validation import check_positive_int
-from battery_adv_env.bench.solver_problems import (
-    CondensedQP,
+from battery_adv_env.bench.solver_libraries import (
     Solve,
-    SolverInstance,
     clarabel_solver,
     cvxpy_solver,
     daqp_model,
@@ -42,6 +40,10 @@ from battery_adv_env.bench.solver_problems import (
     osqp_solver,
     piqp_solver,
     proxsuite_solver,
+)
+from battery_adv_env.bench.solver_problems import (
+    CondensedQP,
+    SolverInstance,
     random_instance,
     scalar_instance,
 )

@@ -64,7 +64,12 @@ class Plan:
             ('Plan', 'optimal', 2)
         """
         plan = cls.__new__(cls)
-        plan.__dict__.update(u=u, x=x, status=status, objective=objective, info=info)
+        fields = plan.__dict__  # item by item: no keyword dict to build
+        fields["u"] = u
+        fields["x"] = x
+        fields["status"] = status
+        fields["objective"] = objective
+        fields["info"] = info
         return plan
 
 

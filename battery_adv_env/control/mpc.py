@@ -23,16 +23,14 @@ import numpy as np
 
 from battery_adv_env.control import qp
 from battery_adv_env.control._bounds import make_bounds
-from battery_adv_env.control._sensitivity import (
-    active_set_jacobian,
-    dense_jacobian,
-    identify_active_set,
-)
+from battery_adv_env.control._sensitivity import active_set_jacobian, dense_jacobian
 from battery_adv_env.control.base import Controller, Plan
 from battery_adv_env.control.batch import PlanBatch, plan_batch
 from battery_adv_env.control.batch_act import act_batch
+from battery_adv_env.control.mpc_data import kernel_data
 from battery_adv_env.control.mpc_fallback import MPCFallbacks
 from battery_adv_env.control.mpc_warm import WARM_LAYOUT, WarmStart, kernel_plan, multipliers_of
+from battery_adv_env.control.plan_active_set import identify_active_set
 from battery_adv_env.control.reference import ReferenceProblem
 from battery_adv_env.control.state_sensitivity import FirstActionJacobians, mpc_first_action
 from battery_adv_env.system import InputDrivenSystem
@@ -192,47 +190,9 @@ class MPCController(MPCFallbacks, Controller):
 
     # -- set-up -----------------------------------------------------------------------
     def _setup_fast(self) -> None:
-        sysm, b, T = self.system, self.bounds, self.horizon
-        n, m = sysm.n, sysm.m
-        # private writable copies: numba dispatches faster on writable arrays
-        self._A = np.array(sysm.A, dtype=float)
-        self._B = np.array(sysm.B, dtype=float)
-        self._C = np.array(sysm.C, dtype=float)
-        self._Q2 = np.ascontiguousarray(2.0 * sysm.Q)
-        self._R2 = np.ascontiguousarray(2.0 * sysm.R)
-        fixed = np.isfinite(b.u_lo) & (b.u_lo == b.u_hi)
-        self._fixed = fixed
-        self._ufixv = np.where(fixed, b.u_lo, 0.0)
-        self._ulo = np.array(b.u_lo)
-        self._uhi = np.array(b.u_hi)
-        self._xlo = np.vstack([np.full((1, n), -np.inf), b.x_lo])
-        self._xhi = np.vstack([np.full((1, n), np.inf), b.x_hi])
-        self._E = np.inf if b.energy is None else float(b.energy)
-        esg = np.where(b.u_lo >= 0.0, 1.0, np.where(b.u_hi <= 0.0, -1.0, 0.0))
-        esg[fixed] = np.where(b.u_lo[fixed] >= 0.0, 1.0, -1.0)
-        self._esg = esg
-        rows: list[tuple[int, int, float, float]] = []  # (kind, flat index, sign, h)
-        for t in range(T):
-            for i in range(m):
-                j = t * m + i
-                if not fixed[t, i]:
-                    if np.isfinite(b.u_lo[t, i]):
-                        rows.append((qp.KIND_U, j, -1.0, -b.u_lo[t, i]))
-                    if np.isfinite(b.u_hi[t, i]):
-                        rows.append((qp.KIND_U, j, 1.0, b.u_hi[t, i]))
-                    if b.energy is not None and esg[t, i] == 0.0:
-                        rows += [(qp.KIND_EPI, j, 1.0, 0.0), (qp.KIND_EPI, j, -1.0, 0.0)]
-            for i in range(n):
-                j = (t + 1) * n + i
-                if np.isfinite(b.x_lo[t, i]):
-                    rows.append((qp.KIND_X, j, -1.0, -b.x_lo[t, i]))
-                if np.isfinite(b.x_hi[t, i]):
-                    rows.append((qp.KIND_X, j, 1.0, b.x_hi[t, i]))
-        kind, idx, sgn, h = zip(*rows, strict=True) if rows else ((), (), (), ())
-        self._kind = np.asarray(kind, dtype=np.int64)
-        self._idx = np.asarray(idx, dtype=np.int64)
-        self._sgn = np.asarray(sgn, dtype=float)
-        self._h = np.asarray(h, dtype=float)
+        (self._A, self._B, self._C, self._Q2, self._R2, self._fixed, self._ufixv, self._ulo,
+         self._uhi, self._xlo, self._xhi, self._E, self._esg, self._kind, self._idx, self._sgn,
+         self._h) = kernel_data(self.system, self.bounds, self.horizon)  # fmt: skip
         self._no_rows = np.zeros(0, dtype=np.int64)
         self._trace = np.zeros((0, 6))
         self._opts = qp.default_options()

@@ -42,13 +42,12 @@ class MPCFallbacks:
         pad = np.zeros((1, n))
         x = np.empty((T + 1, n))
         c = np.ascontiguousarray(S @ self._C.T)
-        kkt = qp.kkt_measure(
+        kkt, obj, viol = qp.certificate(
             self._A, self._B, self._Q2, self._R2, c, x0, self._ulo, self._uhi, self._xlo,
             self._xhi, self._E, u, np.vstack([pad, mult["costate"]]), mult["u_lower"],
             mult["u_upper"], np.vstack([pad, mult["x_lower"]]), np.vstack([pad, mult["x_upper"]]),
             float(mult["energy"]), mult["energy_subgradient"], x,
         )  # fmt: skip
-        obj, viol = qp.objective_violation(self._Q2, self._R2, self._xlo, self._xhi, self._E, u, x)
         status = "optimal" if sol.status == "optimal" and kkt <= REFERENCE_KKT_TOL else "inaccurate"
         info = {
             "solver": solver,

@@ -33,8 +33,10 @@ __all__ = [
 
 #: Active-set rounds a warm start may take before the cold solve takes over.
 WARM_ROUNDS = 12
+_F64 = np.dtype(np.float64)
+
 #: Version of `WarmStart`'s array layout; a controller unpickled with another rebuilds it.
-WARM_LAYOUT = 2
+WARM_LAYOUT = 3
 
 
 def multipliers_of(lam, zul, zuu, zxl, zxu, nuE, g) -> dict[str, Any]:
@@ -88,9 +90,10 @@ class KernelMultipliers(Mapping):
     """
 
     _KEYS = ("u_lower", "u_upper", "x_lower", "x_upper", "costate", "energy", "energy_subgradient")
+    __slots__ = ("_buf", "_dims", "_energy", "_made")
 
     def __init__(self, buf: np.ndarray, dims: tuple[int, int, int], energy: float) -> None:
-        self._buf, self._dims, self._energy = buf, dims, float(energy)
+        self._buf, self._dims, self._energy = buf, dims, energy
         self._made: dict[str, Any] | None = None
 
     def _arrays(self) -> dict[str, Any]:
@@ -135,6 +138,9 @@ class WarmStart:
         self._state = qp.new_state(T, n, m, kernel_args[10].size)
         self._valid = False
         self._x0 = np.zeros(n)
+        self._scalar_x0 = n == 1
+        k = T * m
+        self._views = (slice(0, k), (T, m), slice(4 * k, 4 * k + (T + 1) * n), (T + 1, n))
         self.layout = WARM_LAYOUT
 
     def try_plan(self, x0: Any, forecast: Any) -> Plan | None:
@@ -147,20 +153,19 @@ class WarmStart:
         if not self._valid:
             return None
         x0v = self._x0
-        if isinstance(x0, float) and x0v.shape[0] == 1:
+        if self._scalar_x0 and isinstance(x0, float):
             x0v[0] = x0
-        elif isinstance(x0, np.ndarray) and x0.dtype == np.float64 and x0.size == x0v.size:
+        elif type(x0) is np.ndarray and x0.dtype is _F64 and x0.size == x0v.size:
             x0v[:] = x0.reshape(-1)
         else:
             return None
         if not (
-            isinstance(forecast, np.ndarray)
-            and forecast.dtype == np.float64
-            and forecast.flags.c_contiguous
+            type(forecast) is np.ndarray
+            and forecast.dtype is _F64
             and (forecast.shape == self._shape or forecast.shape == self._flat)
+            and forecast.flags.c_contiguous
         ):
             return None
-        T, n, m = self._dims
         buf = np.empty(self._size)
         S = forecast if forecast.ndim == 2 else forecast.reshape(self._shape)
         code, rounds, nuE, kkt, obj, viol = qp.warm_solve(
@@ -171,12 +176,20 @@ class WarmStart:
         if code != qp.CODE_OPTIMAL or not math.isfinite(obj):
             self._valid = False
             return None
-        k = T * m
-        u, x = buf[:k].reshape(T, m), buf[4 * k : 4 * k + (T + 1) * n].reshape(T + 1, n)
-        mult = KernelMultipliers(buf, self._dims, nuE)
-        return kernel_plan(
-            u, x, mult, (rounds, kkt, True, obj, viol), "optimal", "riccati-ipm", True
-        )
+        su, shu, sx, shx = self._views
+        u, x = buf[su], buf[sx]
+        u.shape, x.shape = shu, shx
+        # the info of `kernel_plan`, built inline: the kernel's scalars are Python numbers
+        info = {
+            "solver": "riccati-ipm",
+            "iterations": rounds,
+            "warm_start": True,
+            "kkt_residual": kkt,
+            "violation": viol,
+            "polished": True,
+            "multipliers": KernelMultipliers(buf, self._dims, nuE),
+        }
+        return Plan.from_kernel(u, x, "optimal", obj, info)
 
     def record(self, out: tuple) -> None:
         """Store the active set of a cold solve's optimal result ``out`` (of ``solve_mpc``)."""

@@ -106,11 +106,8 @@ def mpc_jacobians(
         >>> jx.shape, bool(np.allclose(js, ctrl.jacobian(1.0, np.ones(4))))
         ((4, 1), True)
     """
-    from battery_adv_env.control._sensitivity import (
-        active_set_jacobian,
-        dense_jacobian,
-        identify_active_set,
-    )
+    from battery_adv_env.control._sensitivity import active_set_jacobian, dense_jacobian
+    from battery_adv_env.control.plan_active_set import identify_active_set
 
     n, p = system.n, system.p
     active = identify_active_set(plan, bounds, system)
@@ -149,7 +146,7 @@ def mpc_first_action(
         True
     """
     from battery_adv_env.control._first_action_kernel import first_action_rows
-    from battery_adv_env.control._sensitivity import identify_active_set
+    from battery_adv_env.control.plan_active_set import identify_active_set
 
     active = identify_active_set(plan, bounds, system)
     if not active.energy_row and active.row_idx.size == 0:

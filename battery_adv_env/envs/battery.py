@@ -9,47 +9,18 @@ import numpy as np
 from gymnasium import spaces
 
 from battery_adv_env._validation import (
-    as_real_array,
     check_nonnegative,
     check_positive_int,
     check_seed,
 )
 from battery_adv_env.envs.demand import DemandSource, resolve_demand
+from battery_adv_env.envs.env_args import as_bound, check_action, check_order, state_excess
 from battery_adv_env.envs.forecasters import checked_forecast
 from battery_adv_env.system import InputDrivenSystem
 
 __all__ = ["BatteryStorageEnv"]
 
 _OPTION_KEYS = frozenset({"window", "x0"})
-
-
-def _as_bound(value: Any, name: str, dim: int, *, lower: bool) -> np.ndarray:
-    """Return a bound as a new array of shape ``(dim,)``; a scalar is broadcast.
-
-    A lower bound may be ``-inf`` and an upper bound ``+inf``, never the reverse.
-    """
-    try:
-        arr = as_real_array(value, name)
-    except TypeError as exc:
-        raise TypeError(
-            f"`{name}` must be a number or an array of shape ({dim},), got {value!r} "
-            "(real numbers: not bool, complex or str)"
-        ) from exc
-    if arr.ndim == 0:
-        arr = np.full(dim, float(arr))
-    if arr.shape != (dim,):
-        raise ValueError(f"`{name}` must be a number or have shape ({dim},), got shape {arr.shape}")
-    wrong_inf = np.inf if lower else -np.inf
-    if np.any(np.isnan(arr)) or np.any(arr == wrong_inf):
-        raise ValueError(f"`{name}` must not be NaN or {wrong_inf}, got {arr.tolist()}")
-    return arr
-
-
-def _check_order(low: np.ndarray, high: np.ndarray, low_name: str, high_name: str) -> None:
-    if np.any(low > high):
-        raise ValueError(
-            f"`{low_name}` must be <= `{high_name}`, got {low.tolist()} and {high.tolist()}"
-        )
 
 
 class BatteryStorageEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
@@ -216,13 +187,13 @@ class BatteryStorageEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             else check_positive_int(forecast_horizon, "forecast_horizon")
         )
         self.x0 = np.ones(n) if x0 is None else system.check_x0(x0)
-        self.u_min = _as_bound(u_min, "u_min", m, lower=True)
-        self.u_max = _as_bound(u_max, "u_max", m, lower=False)
-        _check_order(self.u_min, self.u_max, "u_min", "u_max")
-        self.x_min = None if x_min is None else _as_bound(x_min, "x_min", n, lower=True)
-        self.x_max = None if x_max is None else _as_bound(x_max, "x_max", n, lower=False)
+        self.u_min = as_bound(u_min, "u_min", m, lower=True)
+        self.u_max = as_bound(u_max, "u_max", m, lower=False)
+        check_order(self.u_min, self.u_max, "u_min", "u_max")
+        self.x_min = None if x_min is None else as_bound(x_min, "x_min", n, lower=True)
+        self.x_max = None if x_max is None else as_bound(x_max, "x_max", n, lower=False)
         if self.x_min is not None and self.x_max is not None:
-            _check_order(self.x_min, self.x_max, "x_min", "x_max")
+            check_order(self.x_min, self.x_max, "x_min", "x_max")
         self.energy_budget = (
             None if energy_budget is None else check_nonnegative(energy_budget, "energy_budget")
         )
@@ -315,29 +286,6 @@ class BatteryStorageEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             "time": np.array([self._t], dtype=np.int64),
         }
 
-    def _check_action(self, action: Any) -> np.ndarray:
-        m = self.system.m
-        try:
-            arr = as_real_array(action, "action")
-        except TypeError as exc:
-            raise TypeError(
-                f"`action` must be numeric with shape ({m},), got {action!r} "
-                "(real numbers: not bool, complex or str)"
-            ) from exc
-        if arr.shape != (m,) and not (m == 1 and arr.shape == ()):
-            raise ValueError(f"`action` must have shape ({m},), got shape {arr.shape}")
-        if not np.all(np.isfinite(arr)):
-            raise ValueError(f"`action` must be finite, got {arr.tolist()}")
-        return arr.reshape(m)
-
-    def _state_violation(self, x: np.ndarray) -> float:
-        excess = 0.0
-        if self.x_max is not None:
-            excess += float(np.sum(np.maximum(x - self.x_max, 0.0)))
-        if self.x_min is not None:
-            excess += float(np.sum(np.maximum(self.x_min - x, 0.0)))
-        return excess
-
     # -- Gymnasium API --------------------------------------------------------------
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -403,7 +351,7 @@ class BatteryStorageEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         T = self.episode_length
         if self._t >= T:
             raise RuntimeError(f"the episode ended at t={T}; call reset() before step()")
-        requested = self._check_action(action)
+        requested = check_action(action, self.system.m)
         u = np.clip(requested, self.u_min, self.u_max)
         clipped = bool(np.any(u != requested))
         model, t = self.system, self._t
@@ -415,9 +363,8 @@ class BatteryStorageEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._energy += float(np.sum(np.abs(u)))
         self._t = t + 1
         self._forecast = self._make_forecast(self._t)
-        energy_excess = (
-            0.0 if self.energy_budget is None else max(0.0, self._energy - self.energy_budget)
-        )
+        E = self.energy_budget
+        energy_excess = 0.0 if E is None else max(0.0, self._energy - E)
         info = {
             "time": self._t,
             "demand": S.copy(),
@@ -425,7 +372,10 @@ class BatteryStorageEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             "action_clipped": clipped,
             "stage_cost": stage,
             "energy_used": self._energy,
-            "violation": {"state": self._state_violation(x_next), "energy": energy_excess},
+            "violation": {
+                "state": state_excess(x_next, self.x_min, self.x_max),
+                "energy": energy_excess,
+            },
         }
         return self._get_obs(), -stage, False, self._t >= T, info
 

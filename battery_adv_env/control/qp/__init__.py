@@ -45,7 +45,7 @@ re-entrant. Multiplier conventions are those of
 
 from battery_adv_env.control.qp.dense import chol, chol_solve
 from battery_adv_env.control.qp.ipm import solve_mpc
-from battery_adv_env.control.qp.kkt import kkt_measure, objective_violation
+from battery_adv_env.control.qp.kkt import certificate, kkt_measure, objective_violation
 from battery_adv_env.control.qp.polish import polish_solve
 from battery_adv_env.control.qp.riccati import riccati_factor, riccati_solve
 from battery_adv_env.control.qp.status import (
@@ -77,6 +77,7 @@ __all__ = [
     "KIND_U",
     "KIND_X",
     "KKT_OPTIMAL",
+    "certificate",
     "chol",
     "chol_solve",
     "default_options",

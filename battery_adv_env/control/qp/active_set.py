@@ -33,11 +33,12 @@ from battery_adv_env.control.qp.factor_cache import (
 from battery_adv_env.control.qp.kkt import input_stationarity
 from battery_adv_env.control.qp.polish import polish_on, polish_solve, polish_workspace
 from battery_adv_env.control.qp.status import KIND_U, KIND_X
+from battery_adv_env.control.qp.views import c_flat
 
 __all__ = ["active_set_rounds", "active_set_rounds_on", "polish_from_iterate"]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _state_rows(kind, idx, sgn, h, xact):
     """The state rows that hold with equality: flat indices, signs and right-hand sides."""
     nrows = 0
@@ -57,7 +58,7 @@ def _state_rows(kind, idx, sgn, h, xact):
     return row_idx, row_sgn, row_h
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _update_inputs(B, R2, ulo, uhi, ucode, gsign, e_act, pu, plam, zul, zuu, nuE, tol_p, tol_d):
     """Correct the input codes; return ``(changed, ||u||_1)``."""
     T, m = pu.shape
@@ -101,7 +102,7 @@ def _update_inputs(B, R2, ulo, uhi, ucode, gsign, e_act, pu, plam, zul, zuu, nuE
     return changed, l1
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _update_energy(E, epi, ucode, gsign, e_act, pu, l1, nuE, tol_p, tol_d, inputs_changed):
     """Switch the energy row on or off; return ``(e_act, changed, hopeless)``.
 
@@ -127,12 +128,12 @@ def _update_energy(E, epi, ucode, gsign, e_act, pu, l1, nuE, tol_p, tol_d, input
     return e_act, False, False
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _update_states(kind, idx, sgn, h, xact, px, zxl, zxu, tol_p, tol_d):
     """Correct the state rows; return whether one changed."""
-    pxf = px.reshape(-1)
-    zxlf = zxl.reshape(-1)
-    zxuf = zxu.reshape(-1)
+    pxf = c_flat(px)
+    zxlf = c_flat(zxl)
+    zxuf = c_flat(zxu)
     changed = False
     for j in range(kind.shape[0]):
         if kind[j] != KIND_X:
@@ -167,7 +168,7 @@ def active_set_rounds(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn, h
                                 empty_slots(n, m), work, False)  # fmt: skip
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _polish_cached(A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, e_act, rows, slots, work):
     """`polish_on` on the kept factorisation of this active set, or on a new one it keeps."""
     keys, facK, coupK = slots

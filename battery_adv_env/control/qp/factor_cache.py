@@ -23,6 +23,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from battery_adv_env.control.qp.views import c_view
+
 __all__ = [
     "SLOTS",
     "cache_size",
@@ -41,9 +43,15 @@ SLOTS = 4
 _MAX_FLOATS = 2**18
 
 
+@njit(cache=True, error_model="numpy")
+def _slot_parts(T, n, m):
+    """Sizes of a slot's arrays: the factor ``(P, Huu, Lc, Kg, Acl, pv, kv)``, then ``(U, X, L)``."""
+    return ((T + 1) * n * n, T * m * m, T * m * m, T * m * n, T * n * n, (T + 1) * n, T * m,
+            T * m, (T + 1) * n, (T + 1) * n)  # fmt: skip
+
+
 def _slot_size(T: int, n: int, m: int) -> int:
-    fac = (T + 1) * n * n + 2 * T * m * m + T * m * n + T * n * n + (T + 1) * n + T * m
-    return fac + T * m + 2 * (T + 1) * n
+    return sum(_slot_parts(T, n, m))
 
 
 def slot_count(T: int, n: int, m: int) -> int:
@@ -62,24 +70,23 @@ def cache_size(T: int, n: int, m: int) -> int:
     return 1 + K * (2 + 2 * T * m) + K * _slot_size(T, n, m)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def cache_slots(cache, T, n, m):
     """Views ``(keys, facK, coupK)`` of a cache array (a leading slot axis on every array)."""
     K = int(cache[0])
     w = 2 + 2 * T * m
-    keys = cache[1 : 1 + K * w].reshape((K, w))
-    shapes = ((T + 1) * n * n, T * m * m, T * m * m, T * m * n, T * n * n, (T + 1) * n, T * m,
-              T * m, (T + 1) * n, (T + 1) * n)  # fmt: skip
+    keys = c_view(cache[1 : 1 + K * w], (K, w))
+    shapes = _slot_parts(T, n, m)
     o = np.empty(len(shapes) + 1, dtype=np.int64)
     o[0] = 1 + K * w
     for i in range(len(shapes)):
         o[i + 1] = o[i] + K * shapes[i]
-    facK = (cache[o[0] : o[1]].reshape((K, T + 1, n, n)), cache[o[1] : o[2]].reshape((K, T, m, m)),
-            cache[o[2] : o[3]].reshape((K, T, m, m)), cache[o[3] : o[4]].reshape((K, T, m, n)),
-            cache[o[4] : o[5]].reshape((K, T, n, n)), cache[o[5] : o[6]].reshape((K, T + 1, n)),
-            cache[o[6] : o[7]].reshape((K, T, m)))  # fmt: skip
-    coupK = (cache[o[7] : o[8]].reshape((K, 1, T, m)), cache[o[8] : o[9]].reshape((K, 1, T + 1, n)),
-             cache[o[9] : o[10]].reshape((K, 1, T + 1, n)))  # fmt: skip
+    facK = (c_view(cache[o[0] : o[1]], (K, T + 1, n, n)), c_view(cache[o[1] : o[2]], (K, T, m, m)),
+            c_view(cache[o[2] : o[3]], (K, T, m, m)), c_view(cache[o[3] : o[4]], (K, T, m, n)),
+            c_view(cache[o[4] : o[5]], (K, T, n, n)), c_view(cache[o[5] : o[6]], (K, T + 1, n)),
+            c_view(cache[o[6] : o[7]], (K, T, m)))  # fmt: skip
+    coupK = (c_view(cache[o[7] : o[8]], (K, 1, T, m)), c_view(cache[o[8] : o[9]], (K, 1, T + 1, n)),
+             c_view(cache[o[9] : o[10]], (K, 1, T + 1, n)))  # fmt: skip
     return keys, facK, coupK
 
 
@@ -90,7 +97,7 @@ def empty_slots(n, m):
     return cache_slots(cache, 0, n, m)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def slot_views(facK, coupK, s):
     """The factor ``(P, Huu, Lc, Kg, Acl, pv, kv)`` and responses ``(U, X, L)`` of slot ``s``."""
     P, Huu, Lc, Kg, Acl, pv, kv = facK
@@ -98,7 +105,7 @@ def slot_views(facK, coupK, s):
     return (P[s], Huu[s], Lc[s], Kg[s], Acl[s], pv[s], kv[s]), (U[s], X[s], L[s])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def find_slot(keys, ucode, gsign, e_act):
     """The slot holding the factorisation of this active set, or -1."""
     T, m = ucode.shape
@@ -124,7 +131,7 @@ def find_slot(keys, ucode, gsign, e_act):
     return -1
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _next_stamp(keys):
     top = 0.0
     for s in range(keys.shape[0]):

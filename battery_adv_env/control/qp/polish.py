@@ -11,11 +11,12 @@ from numba import njit
 
 from battery_adv_env.control.qp.dense import chol, chol_solve
 from battery_adv_env.control.qp.riccati import riccati_factor, riccati_solve
+from battery_adv_env.control.qp.views import c_flat
 
 __all__ = ["polish_on", "polish_solve", "polish_workspace"]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _fixed_values(ucode, ulo, uhi, ufix):
     """Write the value of each fixed input entry into ``ufix`` (0 where free or held at zero)."""
     T, m = ucode.shape
@@ -43,7 +44,7 @@ def _coupling_solves(A, B, R2, wu, fixed, fac, gsign, has_row_E, row_idx, coup):
     zero_u = np.zeros((T, m))
     qx = np.zeros((T + 1, n))
     qu = np.zeros((T, m))
-    qxf = qx.reshape(-1)
+    qxf = c_flat(qx)
     for r in range(row_idx.shape[0] + off):
         if r < off:
             for t in range(T):
@@ -60,7 +61,7 @@ def _coupling_solves(A, B, R2, wu, fixed, fac, gsign, has_row_E, row_idx, coup):
             qxf[row_idx[r - off]] = 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _coupling_multipliers(u, x, fixed, gsign, has_row_E, dE, row_idx, row_h, Uj, Xj):
     """Solve the Schur complement ``Sc nu = rhs`` of the coupling rows; ``(ok, nu)``."""
     T, m = u.shape
@@ -68,7 +69,7 @@ def _coupling_multipliers(u, x, fixed, gsign, has_row_E, dE, row_idx, row_h, Uj,
     nrow = row_idx.shape[0] + off
     Sc = np.empty((nrow, nrow))  # Sc[i, j] = D_i v_j (negative definite), rhs = d - D v0
     rhs = np.empty(nrow)
-    xf = x.reshape(-1)
+    xf = c_flat(x)
     for r in range(nrow):
         if has_row_E and r == 0:
             acc = 0.0
@@ -88,7 +89,7 @@ def _coupling_multipliers(u, x, fixed, gsign, has_row_E, dE, row_idx, row_h, Uj,
             ri = row_idx[r - off]
             rhs[r] = xf[ri] - row_h[r - off]
             for q in range(nrow):
-                Sc[r, q] = -Xj[q].reshape(-1)[ri]
+                Sc[r, q] = -c_flat(Xj[q])[ri]
     for r in range(nrow):  # symmetrise (exact symmetry holds in exact arithmetic)
         for q in range(r):
             avg = 0.5 * (Sc[r, q] + Sc[q, r])
@@ -100,7 +101,7 @@ def _coupling_multipliers(u, x, fixed, gsign, has_row_E, dE, row_idx, row_h, Uj,
     return True, rhs
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _box_multipliers(B, R2, ulo, uhi, ucode, gsign, ufix, has_row_E, u, lam, nuE, zul, zuu, g):
     """Box multipliers and the energy subgradient of the fixed entries, from input stationarity."""
     T, m = u.shape
@@ -180,7 +181,7 @@ def polish_solve(
                      row_sgn, row_h, fac, coup, work, False)  # fmt: skip
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _energy_rhs(E, energy_row, fixed, ufix):
     """``(has_row_E, dE)``: whether the energy row has a free entry, and its right-hand side."""
     T, m = fixed.shape
@@ -233,20 +234,20 @@ def polish_on(A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, energy_row, row_id
             if r < off:
                 nuE = nus[r]
             elif row_sgn[r - off] > 0:
-                zxu.reshape(-1)[row_idx[r - off]] = nus[r]
+                c_flat(zxu)[row_idx[r - off]] = nus[r]
             else:
-                zxl.reshape(-1)[row_idx[r - off]] = -nus[r]
+                c_flat(zxl)[row_idx[r - off]] = -nus[r]
     _box_multipliers(B, R2, ulo, uhi, ucode, gsign, ufix, has_row_E, u, lam, nuE, zul, zuu, g)
     return (True, u, x, lam, zul, zuu, zxl, zxu, nuE, g)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _add_responses(nus, Uj, Xj, Lj, u, x, lam):
     """``u += sum_r nu_r U_r`` and the same for ``x`` and ``lam``, in place."""
-    uf, xf, lf = u.reshape(-1), x.reshape(-1), lam.reshape(-1)
+    uf, xf, lf = c_flat(u), c_flat(x), c_flat(lam)
     for r in range(nus.shape[0]):
         nu = nus[r]
-        Uf, Xf, Lf = Uj[r].reshape(-1), Xj[r].reshape(-1), Lj[r].reshape(-1)
+        Uf, Xf, Lf = c_flat(Uj[r]), c_flat(Xj[r]), c_flat(Lj[r])
         for k in range(uf.shape[0]):
             uf[k] += nu * Uf[k]
         for k in range(xf.shape[0]):

@@ -18,7 +18,7 @@ Layouts (row-major, shapes as in `battery_adv_env.control.qp.ipm.solve_mpc`):
 ``idata = [T, n, m, p, nc, kind (nc), idx (nc), fixed (T m)]``, ``fdata = [E,
 gain, limit, A, B, C, Q2, R2, ulo, uhi, xlo, xhi, sgn (nc), h (nc), esg]``;
 state ``state_i = [ucode (T m), xact (nc)]``, ``state_f = [gsign (T m), energy
-row binds, tol_p, tol_d, unused]`` and the cache ``[the factorisations of the
+row binds, tol_p, tol_d]`` and the cache ``[the factorisations of the
 last active sets without active state rows (`~battery_adv_env.control.qp.factor_cache`),
 ufix, zx, zu (the scratch of `polish_workspace`)]`` (`new_state`); result
 buffer ``[u, g, zul, zuu (T m each), x, lam, zxl, zxu ((T + 1) n each; row 0 of
@@ -44,6 +44,7 @@ from battery_adv_env.control.qp.status import (
     KIND_X,
     KKT_OPTIMAL,
 )
+from battery_adv_env.control.qp.views import c_flat, c_view
 
 __all__ = [
     "new_state",
@@ -93,30 +94,30 @@ def new_state(T: int, n: int, m: int, nc: int) -> tuple[np.ndarray, np.ndarray, 
     slots = cache_size(T, n, m)
     cache = np.zeros(slots + 2 * T * m + (T + 1) * n)
     cache[0] = slot_count(T, n, m)
-    return np.zeros(T * m + nc, dtype=np.int64), np.zeros(T * m + 4), cache
+    return np.zeros(T * m + nc, dtype=np.int64), np.zeros(T * m + 3), cache
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _cache_views(cache, T, n, m):
     """``(slots, (ufix, zx, zu))``: the kept factorisations, the scratch of `polish_workspace`."""
     slots = cache_slots(cache, T, n, m)
     o = cache.shape[0] - 2 * T * m - (T + 1) * n
-    extra = (cache[o : o + T * m].reshape((T, m)),
-             cache[o + T * m : o + T * m + (T + 1) * n].reshape((T + 1, n)),
-             cache[o + T * m + (T + 1) * n :].reshape((T, m)))  # fmt: skip
+    extra = (c_view(cache[o : o + T * m], (T, m)),
+             c_view(cache[o + T * m : o + T * m + (T + 1) * n], (T + 1, n)),
+             c_view(cache[o + T * m + (T + 1) * n :], (T, m)))  # fmt: skip
     return slots, extra
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _buffer_views(buf, T, n, m):
     """``(u, g, zul, zuu)`` of shape ``(T, m)``, ``(x, lam, zxl, zxu)`` of ``(T + 1, n)``."""
     k, s = T * m, (T + 1) * n
-    return (buf[:k].reshape((T, m)), buf[k : 2 * k].reshape((T, m)),
-            buf[2 * k : 3 * k].reshape((T, m)), buf[3 * k : 4 * k].reshape((T, m)),
-            buf[4 * k : 4 * k + s].reshape((T + 1, n)),
-            buf[4 * k + s : 4 * k + 2 * s].reshape((T + 1, n)),
-            buf[4 * k + 2 * s : 4 * k + 3 * s].reshape((T + 1, n)),
-            buf[4 * k + 3 * s : 4 * k + 4 * s].reshape((T + 1, n)))  # fmt: skip
+    return (c_view(buf[:k], (T, m)), c_view(buf[k : 2 * k], (T, m)),
+            c_view(buf[2 * k : 3 * k], (T, m)), c_view(buf[3 * k : 4 * k], (T, m)),
+            c_view(buf[4 * k : 4 * k + s], (T + 1, n)),
+            c_view(buf[4 * k + s : 4 * k + 2 * s], (T + 1, n)),
+            c_view(buf[4 * k + 2 * s : 4 * k + 3 * s], (T + 1, n)),
+            c_view(buf[4 * k + 3 * s : 4 * k + 4 * s], (T + 1, n)))  # fmt: skip
 
 
 def result_views(buf: np.ndarray, T: int, n: int, m: int) -> tuple[np.ndarray, ...]:
@@ -131,36 +132,36 @@ def result_views(buf: np.ndarray, T: int, n: int, m: int) -> tuple[np.ndarray, .
     return u, g, zul, zuu, buf[k : k + s].reshape(T + 1, n), lam, zxl, zxu
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _problem(fdata, idata):
     """Views of the packed problem data (the inverse of `pack_problem`)."""
     T, n, m, p, nc = idata[0], idata[1], idata[2], idata[3], idata[4]
     kind = idata[5 : 5 + nc]
     idx = idata[5 + nc : 5 + 2 * nc]
-    fixed = idata[5 + 2 * nc : 5 + 2 * nc + T * m].reshape((T, m)) != 0
+    fixed = c_view(idata[5 + 2 * nc : 5 + 2 * nc + T * m], (T, m)) != 0
     o = 3
     sizes = (n * n, n * m, n * p, n * n, m * m, T * m, T * m, (T + 1) * n, (T + 1) * n)
     starts = np.empty(len(sizes) + 1, dtype=np.int64)
     starts[0] = o
     for i in range(len(sizes)):
         starts[i + 1] = starts[i] + sizes[i]
-    A = fdata[starts[0] : starts[1]].reshape((n, n))
-    B = fdata[starts[1] : starts[2]].reshape((n, m))
-    C = fdata[starts[2] : starts[3]].reshape((n, p))
-    Q2 = fdata[starts[3] : starts[4]].reshape((n, n))
-    R2 = fdata[starts[4] : starts[5]].reshape((m, m))
-    ulo = fdata[starts[5] : starts[6]].reshape((T, m))
-    uhi = fdata[starts[6] : starts[7]].reshape((T, m))
-    xlo = fdata[starts[7] : starts[8]].reshape((T + 1, n))
-    xhi = fdata[starts[8] : starts[9]].reshape((T + 1, n))
+    A = c_view(fdata[starts[0] : starts[1]], (n, n))
+    B = c_view(fdata[starts[1] : starts[2]], (n, m))
+    C = c_view(fdata[starts[2] : starts[3]], (n, p))
+    Q2 = c_view(fdata[starts[3] : starts[4]], (n, n))
+    R2 = c_view(fdata[starts[4] : starts[5]], (m, m))
+    ulo = c_view(fdata[starts[5] : starts[6]], (T, m))
+    uhi = c_view(fdata[starts[6] : starts[7]], (T, m))
+    xlo = c_view(fdata[starts[7] : starts[8]], (T + 1, n))
+    xhi = c_view(fdata[starts[8] : starts[9]], (T + 1, n))
     o = starts[9]
     sgn = fdata[o : o + nc]
     h = fdata[o + nc : o + 2 * nc]
-    esg = fdata[o + 2 * nc : o + 2 * nc + T * m].reshape((T, m))
+    esg = c_view(fdata[o + 2 * nc : o + 2 * nc + T * m], (T, m))
     return A, B, C, Q2, R2, ulo, uhi, xlo, xhi, kind, idx, sgn, h, esg, fixed
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _screened(x0, S, gain, limit):
     """Whether ``max|x0| + gain max|S| <= limit`` with both below 1e100."""
     sx = 0.0
@@ -213,7 +214,7 @@ def record_active_set(fdata, idata, u, x, lam, zul, zuu, zxl, zxu, nuE, state_i,
             state_i[k] = cd
             gsign = esg[t, i] if esg[t, i] != 0.0 else (1.0 if ui >= 0.0 else -1.0)
             state_f[k] = gsign if cd == 0 else 0.0
-    zxlf, zxuf = zxl.reshape(-1), zxu.reshape(-1)
+    zxlf, zxuf = c_flat(zxl), c_flat(zxu)
     for j in range(kind.shape[0]):
         act = kind[j] == KIND_X and (zxuf[idx[j]] if sgn[j] > 0 else zxlf[idx[j]]) > 0.0
         state_i[T * m + j] = 1 if act else 0
@@ -237,8 +238,8 @@ def warm_solve(fdata, idata, x0, S, state_i, state_f, cache, max_rounds, buf):
         return CODE_BAD_INPUT, 0, 0.0, np.inf, np.inf, np.inf
     has_E = math.isfinite(E)
     epi = epigraph_entries(esg, fixed, has_E)
-    ucode = state_i[: T * m].reshape((T, m))
-    gsign = state_f[: T * m].reshape((T, m))
+    ucode = c_view(state_i[: T * m], (T, m))
+    gsign = c_view(state_f[: T * m], (T, m))
     xact = state_i[T * m : T * m + nc] != 0
     slots, (ufix, zx, zu) = _cache_views(cache, T, n, m)
     bu, bg, bzul, bzuu, bx, blam, bzxl, bzxu = _buffer_views(buf, T, n, m)
