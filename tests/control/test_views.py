@@ -39,7 +39,8 @@ def test_views_equal_numpy_reshape(lo, a, b, c):
     ref2 = buf[lo : lo + a * b].reshape(a, b)
     got2 = _view2(buf, lo, a, b)
     np.testing.assert_array_equal(got2, ref2)
-    assert got2.strides == ref2.strides and got2.flags.c_contiguous
+    assert got2.strides == ref2.strides
+    assert got2.flags.c_contiguous
     assert np.shares_memory(got2, buf)
     ref3 = buf[lo : lo + a * b * c].reshape(a, b, c)
     got3 = _view3(buf, lo, a, b, c)
@@ -50,7 +51,8 @@ def test_views_equal_numpy_reshape(lo, a, b, c):
 
 def test_a_view_writes_into_its_array_and_keeps_it_alive():
     buf = _write_through(np.zeros(10), 3, 2)
-    assert buf[6] == -1.0 and np.count_nonzero(buf) == 1
+    assert buf[6] == -1.0
+    assert np.count_nonzero(buf) == 1
     view = _view2(np.arange(12.0), 0, 3, 4)
     assert view[2, 3] == 11.0  # the temporary array is owned by the view
 

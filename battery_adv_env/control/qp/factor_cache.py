@@ -45,7 +45,7 @@ _MAX_FLOATS = 2**18
 
 @njit(cache=True, error_model="numpy")
 def _slot_parts(T, n, m):
-    """Sizes of a slot's arrays: the factor ``(P, Huu, Lc, Kg, Acl, pv, kv)``, then ``(U, X, L)``."""
+    """Sizes of a slot's arrays: the factor ``(P, Huu, Lc, Kg, Acl, pv, kv)``, then ``U, X, L``."""
     return ((T + 1) * n * n, T * m * m, T * m * m, T * m * n, T * n * n, (T + 1) * n, T * m,
             T * m, (T + 1) * n, (T + 1) * n)  # fmt: skip
 
