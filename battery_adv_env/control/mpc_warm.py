@@ -179,17 +179,10 @@ class WarmStart:
         su, shu, sx, shx = self._views
         u, x = buf[su], buf[sx]
         u.shape, x.shape = shu, shx
-        # the info of `kernel_plan`, built inline: the kernel's scalars are Python numbers
-        info = {
-            "solver": "riccati-ipm",
-            "iterations": rounds,
-            "warm_start": True,
-            "kkt_residual": kkt,
-            "violation": viol,
-            "polished": True,
-            "multipliers": KernelMultipliers(buf, self._dims, nuE),
-        }
-        return Plan.from_kernel(u, x, "optimal", obj, info)
+        mult = KernelMultipliers(buf, self._dims, nuE)
+        return kernel_plan(
+            u, x, mult, (rounds, kkt, True, obj, viol), "optimal", "riccati-ipm", True
+        )
 
     def record(self, out: tuple) -> None:
         """Store the active set of a cold solve's optimal result ``out`` (of ``solve_mpc``)."""
