@@ -16,7 +16,7 @@ equality-constrained linear system, and the secular equation is solved exactly b
 Newton on ``1 / ||d(t)|| - 1 / delta`` (safeguarded by a bracket, derivative by
 implicit differentiation), with the hard case checked at ``t = 0``. The result is
 accepted only if it satisfies every inequality and sign condition of the full problem
-(`_robust_jacobian._optimal`): it is then THE optimum. Otherwise the next round solves
+(`_robust_jacobian.is_optimal`): it is then THE optimum. Otherwise the next round solves
 the QP at the new ``t``. Any trouble returns a status (the caller falls back to the SOCP).
 """
 
@@ -28,7 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import blas, lapack
 
-from battery_adv_env.defenses._robust_jacobian import ActiveSet, RobustData, _optimal
+from battery_adv_env.defenses._robust_data import RobustData
+from battery_adv_env.defenses._robust_jacobian import ActiveSet, is_optimal
 from battery_adv_env.defenses._robust_qp import RobustQP
 
 __all__ = ["FastSolution", "RobustFast", "flat_multipliers", "plan_multipliers"]
@@ -281,7 +282,7 @@ class RobustFast:
             return None, t_new
         act = hard() if t_new == 0.0 else soft
         g_full = self._gradient(act, ev) + act.A.T @ ev.mu
-        if np.isfinite(ev.u).all() and _optimal(act, ev.u, g_full, ev.mu):
+        if np.isfinite(ev.u).all() and is_optimal(act, ev.u, g_full, ev.mu):
             return (ev, act, g_full), t_new
         return None, t_new
 

@@ -13,42 +13,11 @@ with ``F_uS = 2 L + 2 L W H`` and ``F_lS = -2 (W^2 g)' H`` (``W = (lam I - H)^-1
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-__all__ = ["ActiveSet", "RobustData", "f_derivatives", "polish", "robust_jacobian"]
+from battery_adv_env.defenses._robust_data import RobustData
 
-
-@dataclass(frozen=True)
-class RobustData:
-    """Problem data that does not depend on ``(x0, S_hat)`` (one per controller).
-
-    Arrays: ``K`` ``(N, N)``, ``L`` ``(N, P)``, ``h`` ``(P,)``, ``V`` ``(P, P)``,
-    ``LV = L V``; ``lo``/``hi`` ``(N,)`` input bounds; ``Mh``/``Ml`` the rows of
-    ``M`` with a finite (tightened) upper / lower state bound, ``rh``/``rl``
-    their indices into ``x_{1..T}`` stacked and ``bh``/``bl`` the bounds;
-    ``sigma`` ``(N,)`` the known sign of each input (0 where free), ``free``
-    the indices of the free ones, ``E`` the budget (``inf``: none).
-    """
-
-    delta: float
-    K: np.ndarray
-    L: np.ndarray
-    h: np.ndarray
-    V: np.ndarray
-    LV: np.ndarray
-    lo: np.ndarray
-    hi: np.ndarray
-    Mh: np.ndarray
-    Ml: np.ndarray
-    rh: np.ndarray
-    rl: np.ndarray
-    bh: np.ndarray
-    bl: np.ndarray
-    sigma: np.ndarray
-    free: np.ndarray
-    E: float
+__all__ = ["ActiveSet", "RobustData", "f_derivatives", "is_optimal", "polish", "robust_jacobian"]
 
 
 def f_derivatives(data: RobustData, k: np.ndarray, gh0: np.ndarray, u: np.ndarray, lam: float):
@@ -131,7 +100,7 @@ def _active(data: RobustData, u, mult, free_state: np.ndarray, M: np.ndarray):
             # zeros to the interior solver's accuracy; polish() verifies the guess
             zero = (data.sigma == 0.0) & (np.abs(u) <= 1e-6 * scale) & ~box
             # the sign pattern of sum |u|: the known signs, the free inputs' signs, 0 at the
-            # zeros (their subgradient is checked in _optimal)
+            # zeros (their subgradient is checked in is_optimal)
             energy_row = np.where(data.sigma != 0.0, data.sigma, np.where(zero, 0.0, np.sign(u)))
     return box, zero, energy_row, up, low
 
@@ -266,12 +235,16 @@ def polish(act: ActiveSet, u0: np.ndarray, lam0: float) -> tuple[np.ndarray, flo
         return np.asarray(u0, dtype=float).reshape(-1), float(lam0), False
     grad = act.terms(u, lam)[0]
     g_full = grad + act.A.T @ mu
-    if _optimal(act, u, g_full, mu):
+    if is_optimal(act, u, g_full, mu):
         return u, lam, True
     return np.asarray(u0, dtype=float).reshape(-1), float(lam0), False
 
 
-def _optimal(act: ActiveSet, u: np.ndarray, g_full: np.ndarray, mu: np.ndarray) -> bool:
+def is_optimal(act: ActiveSet, u: np.ndarray, g_full: np.ndarray, mu: np.ndarray) -> bool:
+    """Whether ``u`` (gradient ``g_full``, multipliers ``mu``) meets the KKT tests of ``act``.
+
+    Bounds, state rows and energy signs within ``1e-9`` of the scale, multipliers within ``1e-7``.
+    """
     data = act.data
     scale = 1.0 + float(np.abs(u).max())
     tol = 1e-9 * scale

@@ -18,7 +18,7 @@ import daqp
 import numpy as np
 from scipy.linalg import lapack
 
-from battery_adv_env.defenses._robust_jacobian import RobustData
+from battery_adv_env.defenses._robust_data import RobustData
 
 __all__ = ["RobustQP"]
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import cvxpy as cp
 import numpy as np
 
-__all__ = ["RobustSDP", "SDPSolution"]
+__all__ = ["RobustSDP", "SDPSolution", "sdp_multipliers"]
 
 #: Clarabel settings of the reference (tighter than its defaults).
 CLARABEL_OPTIONS = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
@@ -122,3 +122,13 @@ class RobustSDP:
         return SDPSolution(
             out, np.array(self.u.value, dtype=float), float(self.lam.value), duals, status, iters
         )
+
+
+def sdp_multipliers(duals: dict, T: int, n: int, m: int) -> dict:
+    """Return `SDPSolution.duals` in the plan's ``info["multipliers"]`` format (zeros: no row)."""
+    mult = {key: (val.reshape(T, -1) if isinstance(val, np.ndarray) else val)
+            for key, val in duals.items()}  # fmt: skip
+    for key, dim in (("u_lower", 0), ("u_upper", 0), ("x_lower", 1), ("x_upper", 1)):
+        mult.setdefault(key, np.zeros((T, m if dim == 0 else n)))
+    mult.setdefault("energy", 0.0)
+    return mult

@@ -68,6 +68,39 @@ class RobustSOCP:
         F = free.size
         self.nvar = nvar = N + 1 + P + F + P  # u, lam, t, v, w = ghat
         iu, il, it, iw = 0, N, N + 1, N + 1 + P + F
+        self.has_E = has_E
+        blocks, rhs = self._linear_rows(M, lo, hi, x_lo, x_hi, sigma, free)
+        cone, self.cone_b_const = _cone_rows(P, nvar, il, it, iw, h)
+        # equality rows: w - LV' u = ghat(0)
+        j = np.arange(P)
+        eq = np.zeros((P, nvar))
+        eq[:, iu : iu + N] = -LV.T
+        eq[j, iw + j] = 1.0
+        self.A = sp.vstack([sp.csr_matrix(eq), *blocks, sp.csr_matrix(cone)], format="csc")
+        self.rhs_fixed = rhs
+        self.energy = energy
+        Pm = sp.lil_matrix((nvar, nvar))
+        Pm[:N, :N] = 2.0 * np.triu(K)
+        self.Pmat = sp.csc_matrix(Pm)
+        self.q_const = np.zeros(nvar)
+        self.q_const[il] = delta**2
+        self.q_const[it : it + P] = 1.0
+        self.cones = [clarabel.ZeroConeT(P), clarabel.NonnegativeConeT(self.n_lin)] + [
+            clarabel.SecondOrderConeT(3)
+        ] * P
+        self.settings = clarabel.DefaultSettings()
+        for key, val in SETTINGS.items():
+            setattr(self.settings, key, val)
+        self.il = il
+        self.sigma = sigma
+
+    def _linear_rows(self, M, lo, hi, x_lo, x_hi, sigma, free) -> tuple[list, list]:
+        """Return the inequality rows and their fixed right-hand sides; keep their indices.
+
+        The rows: the input box, the tightened state bounds (right-hand sides set
+        per solve), ``|u_i| <= v_i`` for the inputs of free sign and the energy budget.
+        """
+        N, P, F = self.N, self.P, free.size
         blocks, rhs = [], []
         self.hi_idx = np.flatnonzero(np.isfinite(hi))
         self.lo_idx = np.flatnonzero(np.isfinite(lo))
@@ -82,7 +115,6 @@ class RobustSOCP:
             )
             return out
 
-        zero_v = sp.csr_matrix((0, F))
         blocks.append(pad(eye_u[self.hi_idx], sp.csr_matrix((self.hi_idx.size, F))))
         rhs.append(hi[self.hi_idx])
         blocks.append(pad(-eye_u[self.lo_idx], sp.csr_matrix((self.lo_idx.size, F))))
@@ -101,46 +133,13 @@ class RobustSOCP:
             blocks.append(pad(-sel, -ev))
             rhs += [np.zeros(F), np.zeros(F)]
             n_lin += 2 * F
-        del zero_v
-        if has_E:
+        if self.has_E:
             row = np.concatenate([sigma, np.zeros(1 + P), np.ones(F), np.zeros(P)])
             row = sp.csr_matrix(row[None, :])
             blocks.append(row)
             n_lin += 1
         self.n_lin = n_lin
-        self.has_E = has_E
-        # cones: rows (lam + t_j - h_j, lam - t_j - h_j, 2 ghat_j), s = b - A y
-        cone = np.zeros((3 * P, nvar))
-        j = np.arange(P)
-        cone[3 * j, il] = -1.0
-        cone[3 * j, it + j] = -1.0
-        cone[3 * j + 1, il] = -1.0
-        cone[3 * j + 1, it + j] = 1.0
-        cone[3 * j + 2, iw + j] = -2.0
-        self.cone_b_const = np.zeros(3 * P)
-        self.cone_b_const[3 * j] = -h
-        self.cone_b_const[3 * j + 1] = -h
-        # equality rows: w - LV' u = ghat(0)
-        eq = np.zeros((P, nvar))
-        eq[:, iu : iu + N] = -LV.T
-        eq[j, iw + j] = 1.0
-        self.A = sp.vstack([sp.csr_matrix(eq), *blocks, sp.csr_matrix(cone)], format="csc")
-        self.rhs_fixed = rhs
-        self.energy = energy
-        Pm = sp.lil_matrix((nvar, nvar))
-        Pm[:N, :N] = 2.0 * np.triu(K)
-        self.Pmat = sp.csc_matrix(Pm)
-        self.q_const = np.zeros(nvar)
-        self.q_const[il] = delta**2
-        self.q_const[it : it + P] = 1.0
-        self.cones = [clarabel.ZeroConeT(P), clarabel.NonnegativeConeT(n_lin)] + [
-            clarabel.SecondOrderConeT(3)
-        ] * P
-        self.settings = clarabel.DefaultSettings()
-        for key, val in SETTINGS.items():
-            setattr(self.settings, key, val)
-        self.il = il
-        self.sigma = sigma
+        return blocks, rhs
 
     def _b(self, free_state: np.ndarray, gh0: np.ndarray) -> np.ndarray:
         parts = [*self.rhs_fixed[:2], self.bh - free_state[self.rh], free_state[self.rl] - self.bl]
@@ -187,6 +186,25 @@ class RobustSOCP:
             out[name] = (idx, z[cuts[c] : cuts[c + 1]].copy())
         out["energy"] = float(z[self.P + self.n_lin - 1]) if self.has_E else 0.0
         return out
+
+
+def _cone_rows(P: int, nvar: int, il: int, it: int, iw: int, h: np.ndarray):
+    """Return the cones' rows ``(lam + t_j - h_j, lam - t_j - h_j, 2 ghat_j)`` (``s = b - A y``).
+
+    Returns:
+        ``A``'s cone rows, shape ``(3 P, nvar)``, and their constant ``b``, shape ``(3 P,)``.
+    """
+    cone = np.zeros((3 * P, nvar))
+    j = np.arange(P)
+    cone[3 * j, il] = -1.0
+    cone[3 * j, it + j] = -1.0
+    cone[3 * j + 1, il] = -1.0
+    cone[3 * j + 1, it + j] = 1.0
+    cone[3 * j + 2, iw + j] = -2.0
+    b_const = np.zeros(3 * P)
+    b_const[3 * j] = -h
+    b_const[3 * j + 1] = -h
+    return cone, b_const
 
 
 def socp_multipliers(duals: dict, T: int, n: int, m: int) -> dict:

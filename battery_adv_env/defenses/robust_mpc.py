@@ -47,14 +47,10 @@ import numpy as np
 from battery_adv_env._validation import check_nonnegative
 from battery_adv_env.control.base import Controller, Plan
 from battery_adv_env.control.mpc import MPCController
+from battery_adv_env.defenses._robust_data import robust_data, tightened_bounds
 from battery_adv_env.defenses._robust_fast import RobustFast, flat_multipliers, plan_multipliers
-from battery_adv_env.defenses._robust_jacobian import (
-    ActiveSet,
-    RobustData,
-    polish,
-    robust_jacobian,
-)
-from battery_adv_env.defenses._robust_sdp import RobustSDP
+from battery_adv_env.defenses._robust_jacobian import ActiveSet, polish, robust_jacobian
+from battery_adv_env.defenses._robust_sdp import RobustSDP, sdp_multipliers
 from battery_adv_env.defenses._robust_socp import RobustSOCP, socp_multipliers
 from battery_adv_env.defenses._worst_case import trust_region
 from battery_adv_env.system import InputDrivenSystem
@@ -178,18 +174,14 @@ class RobustMPCController(Controller):
         rownorm = np.linalg.norm(lifted.N, axis=1).reshape(T, n)
         self.tightening = self.delta * rownorm
         self.tightening.setflags(write=False)
-        x_lo = self.bounds.x_lo + self.tightening
-        x_hi = self.bounds.x_hi - self.tightening
-        with np.errstate(invalid="ignore"):
-            mid = 0.5 * (x_lo + x_hi)
-        crossed = x_lo > x_hi
-        self._x_lo = np.where(crossed, mid, x_lo)
-        self._x_hi = np.where(crossed, mid, x_hi)
-        self._crossed = bool(crossed.any())
+        self._x_lo, self._x_hi, self._crossed = tightened_bounds(
+            self.bounds.x_lo, self.bounds.x_hi, self.tightening
+        )
         self._tight = MPCController(
             system, horizon, x_min=self._x_lo, x_max=self._x_hi, replan=replan, **bounds
         )
-        self._data = self._build_data(lifted) if self.delta > 0 else None
+        tight_bounds = (self.bounds, self._x_lo, self._x_hi)
+        self._data = robust_data(self.delta, lifted, *tight_bounds) if self.delta > 0 else None
         self._sdp: RobustSDP | None = None
         self._socp: RobustSOCP | None = None
         self._fast: RobustFast | None = None
@@ -201,24 +193,6 @@ class RobustMPCController(Controller):
         state["_socp"] = None
         state["_fast"] = None
         return state
-
-    def _build_data(self, lifted) -> RobustData:
-        b = self.bounds
-        H = lifted.N.T @ lifted.Qbar @ lifted.N
-        h, V = np.linalg.eigh(0.5 * (H + H.T))
-        h = np.maximum(h, 0.0)
-        lo, hi = b.u_lo.reshape(-1), b.u_hi.reshape(-1)
-        xl, xh = self._x_lo.reshape(-1), self._x_hi.reshape(-1)
-        rh, rl = np.flatnonzero(np.isfinite(xh)), np.flatnonzero(np.isfinite(xl))
-        sigma = np.where(lo >= 0.0, 1.0, np.where(hi <= 0.0, -1.0, 0.0))
-        E = np.inf if b.energy is None else float(b.energy)
-        if not np.isfinite(E):
-            sigma = np.zeros_like(sigma)
-        return RobustData(
-            self.delta, np.asarray(lifted.K), np.asarray(lifted.L), h, V, lifted.L @ V,
-            lo, hi, lifted.M[rh], lifted.M[rl], rh, rl, xh[rh], xl[rl], sigma,
-            np.flatnonzero(sigma == 0.0), E,
-        )  # fmt: skip
 
     # -- planning -----------------------------------------------------------------
     def plan(self, x0: Any, forecast: Any) -> Plan:
@@ -332,12 +306,7 @@ class RobustMPCController(Controller):
         solver = "clarabel-sdp" if self.method == "reference" else "clarabel-sdp (fast failed)"
         info = {"solver": solver, "iterations": sol.iterations, "polished": False}
         if sol.status in ("optimal", "inaccurate"):
-            T = self.horizon
-            mult = {key: (val.reshape(T, -1) if isinstance(val, np.ndarray) else val)
-                    for key, val in sol.duals.items()}  # fmt: skip
-            for key, dim in (("u_lower", 0), ("u_upper", 0), ("x_lower", 1), ("x_upper", 1)):
-                mult.setdefault(key, np.zeros((T, self.system.m if dim == 0 else self.system.n)))
-            mult.setdefault("energy", 0.0)
+            mult = sdp_multipliers(sol.duals, self.horizon, self.system.n, self.system.m)
             return self._make_plan(x0, S, sol.u, sol.lam, mult, sol.status, info)
         if sol.status == "infeasible":
             return self._infeasible(x0, S, tight)

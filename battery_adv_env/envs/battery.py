@@ -8,13 +8,16 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from battery_adv_env._validation import (
-    check_nonnegative,
-    check_positive_int,
-    check_seed,
+from battery_adv_env._validation import check_nonnegative, check_seed
+from battery_adv_env.envs.demand import DemandSource, padded_window, resolve_demand
+from battery_adv_env.envs.env_args import (
+    check_action,
+    check_forecaster,
+    check_horizons,
+    check_limits,
+    check_options,
+    violation,
 )
-from battery_adv_env.envs.demand import DemandSource, resolve_demand
-from battery_adv_env.envs.env_args import as_bound, check_action, check_order, state_excess
 from battery_adv_env.envs.forecasters import checked_forecast
 from battery_adv_env.system import InputDrivenSystem
 
@@ -179,40 +182,23 @@ class BatteryStorageEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             raise TypeError(f"`system` must be an InputDrivenSystem, got {type(system).__name__}")
         self.system = system
         n, m, p = system.n, system.m, system.p
-        self.episode_length = check_positive_int(episode_length, "episode_length")
-        T = self.episode_length
-        self.forecast_horizon = (
-            T
-            if forecast_horizon is None
-            else check_positive_int(forecast_horizon, "forecast_horizon")
-        )
+        T, H = check_horizons(episode_length, forecast_horizon)
+        self.episode_length, self.forecast_horizon = T, H
         self.x0 = np.ones(n) if x0 is None else system.check_x0(x0)
-        self.u_min = as_bound(u_min, "u_min", m, lower=True)
-        self.u_max = as_bound(u_max, "u_max", m, lower=False)
-        check_order(self.u_min, self.u_max, "u_min", "u_max")
-        self.x_min = None if x_min is None else as_bound(x_min, "x_min", n, lower=True)
-        self.x_max = None if x_max is None else as_bound(x_max, "x_max", n, lower=False)
-        if self.x_min is not None and self.x_max is not None:
-            check_order(self.x_min, self.x_max, "x_min", "x_max")
+        self.u_min, self.u_max, self.x_min, self.x_max = check_limits(
+            u_min, u_max, x_min, x_max, n=n, m=m
+        )
         self.energy_budget = (
             None if energy_budget is None else check_nonnegative(energy_budget, "energy_budget")
         )
-        for arr in (self.x0, self.u_min, self.u_max, self.x_min, self.x_max):
-            if arr is not None:
-                arr.setflags(write=False)
-        if forecaster is not None and not callable(forecaster):
-            raise TypeError(
-                f"`forecaster` must be None or callable, got {type(forecaster).__name__}"
-            )
-        self.forecaster = forecaster
+        self.x0.setflags(write=False)
+        self.forecaster = check_forecaster(forecaster)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"`render_mode` must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
         self.demand_source: DemandSource = resolve_demand(
             demand, p=p, episode_length=T, region=region, data_path=data_path
         )
-
-        H = self.forecast_horizon
         self.action_space = spaces.Box(self.u_min, self.u_max, shape=(m,), dtype=np.float64)
         self.observation_space = spaces.Dict(
             {
@@ -263,16 +249,8 @@ class BatteryStorageEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         return self._t
 
     # -- internals ----------------------------------------------------------------
-    def _true_window(self, t: int) -> np.ndarray:
-        H = self.forecast_horizon
-        real = self._real
-        window = real[t : t + H]
-        if window.shape[0] < H:
-            window = np.concatenate([window, np.repeat(real[-1:], H - window.shape[0], axis=0)])
-        return np.array(window, copy=True)
-
     def _make_forecast(self, t: int) -> np.ndarray:
-        window = self._true_window(t)
+        window = padded_window(self._real, t, self.forecast_horizon)
         if self.forecaster is None:
             return window
         return checked_forecast(
@@ -307,14 +285,7 @@ class BatteryStorageEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
                 outside the data or a bad "x0".
         """
         super().reset(seed=check_seed(seed))
-        options = {} if options is None else options
-        if not isinstance(options, dict):
-            raise TypeError(f"`options` must be a dict or None, got {type(options).__name__}")
-        unknown = set(options) - _OPTION_KEYS
-        if unknown:
-            raise ValueError(
-                f"`options` accepts the keys {sorted(_OPTION_KEYS)}, got unknown {sorted(unknown)}"
-            )
+        options = check_options(options, _OPTION_KEYS)
         x0 = self.x0 if options.get("x0") is None else self.system.check_x0(options["x0"])
         T, H = self.episode_length, self.forecast_horizon
         real, where = self.demand_source.window(
@@ -363,8 +334,6 @@ class BatteryStorageEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._energy += float(np.sum(np.abs(u)))
         self._t = t + 1
         self._forecast = self._make_forecast(self._t)
-        E = self.energy_budget
-        energy_excess = 0.0 if E is None else max(0.0, self._energy - E)
         info = {
             "time": self._t,
             "demand": S.copy(),
@@ -372,10 +341,9 @@ class BatteryStorageEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             "action_clipped": clipped,
             "stage_cost": stage,
             "energy_used": self._energy,
-            "violation": {
-                "state": state_excess(x_next, self.x_min, self.x_max),
-                "energy": energy_excess,
-            },
+            "violation": violation(
+                x_next, self.x_min, self.x_max, self._energy, self.energy_budget
+            ),
         }
         return self._get_obs(), -stage, False, self._t >= T, info
 
@@ -390,7 +358,7 @@ class BatteryStorageEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         """
         if self.render_mode is None:
             return None
-        from battery_adv_env.envs.rendering import render_frame
+        from battery_adv_env.envs.rendering import render_frame, render_units
 
         real = self._require_reset("render()")
         return render_frame(
@@ -402,14 +370,8 @@ class BatteryStorageEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             episode_length=self.episode_length,
             u_min=self.u_min,
             u_max=self.u_max,
-            **self._render_units(),
+            **render_units(self.demand_source.label),
         )
-
-    def _render_units(self) -> dict[str, str]:
-        """Return the render frame's axis units: hours and GW for PJM demand."""
-        if str(self.demand_source.label).startswith("pjm"):
-            return {"time_unit": "h", "demand_unit": "GW"}
-        return {}
 
     def __repr__(self) -> str:
         return (

@@ -16,7 +16,7 @@ import numpy as np
 
 from battery_adv_env._validation import as_real_array, as_time_major
 
-__all__ = ["ArimaDemand", "DemandSource", "SeriesDemand", "resolve_demand"]
+__all__ = ["ArimaDemand", "DemandSource", "SeriesDemand", "padded_window", "resolve_demand"]
 
 #: Regions accepted as "pjm:<REGION>" are whatever `load_pjm` accepts; this is the default.
 DEFAULT_REGION = "AEP"
@@ -24,6 +24,20 @@ DEFAULT_REGION = "AEP"
 
 def _is_int(value: Any) -> bool:
     return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
+def padded_window(values: np.ndarray, start: int, length: int) -> np.ndarray:
+    """Return rows ``start .. start + length - 1`` of ``values`` (a copy), the last one repeated.
+
+    Example:
+        >>> padded_window(np.arange(4.0).reshape(4, 1), 2, 3).ravel().tolist()
+        [2.0, 3.0, 3.0]
+    """
+    out = np.array(values[start : start + length], copy=True)
+    if out.shape[0] < length:
+        pad = np.repeat(values[-1:], length - out.shape[0], axis=0)
+        out = np.concatenate([out, pad], axis=0)
+    return out
 
 
 class DemandSource(ABC):
@@ -138,10 +152,7 @@ class SeriesDemand(DemandSource):
             start = int(rng.integers(0, last_start + 1))
         else:
             start = self._position(pin, last_start)
-        out = np.array(self.values[start : start + length], copy=True)
-        if out.shape[0] < length:
-            pad = np.repeat(self.values[-1:], length - out.shape[0], axis=0)
-            out = np.concatenate([out, pad], axis=0)
+        out = padded_window(self.values, start, length)
         where: dict[str, Any] = {"window": start}
         if self.index is not None:
             where["window_start"] = self.index[start]

@@ -18,7 +18,7 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-__all__ = ["LOOKAHEAD_LABEL", "episode_figure", "render_frame"]
+__all__ = ["LOOKAHEAD_LABEL", "episode_figure", "render_frame", "render_units"]
 
 #: Label of the shaded look-ahead span (one per panel; only the top one is in the legend).
 LOOKAHEAD_LABEL = "look-ahead window [t, t+H)"
@@ -84,6 +84,59 @@ def _battery_panel(
     ax.set_ylabel(f"x, u [{unit}]")
 
 
+def _time_marks(ax: Axes, t: int, H: int, T: int, right: int, *, legend: bool) -> None:
+    """Shade the look-ahead window and the steps after ``T``; mark ``t`` and ``T``; set the x-axis.
+
+    ``legend``: label the grey area after the episode (the top panel only).
+    """
+    ax.axvspan(t, t + H, color=_FORECAST_COLOR, alpha=0.1, lw=0, label=LOOKAHEAD_LABEL, zorder=0)
+    if right > T:
+        ax.axvspan(
+            T,
+            right,
+            color="0.85",
+            alpha=0.5,
+            lw=0,
+            zorder=0,
+            label="after the episode" if legend else None,
+        )
+    ax.axvline(t, color="k", lw=0.6)
+    ax.axvline(T, color="0.3", lw=0.6, ls=":")
+    ax.set_xlim(0, right)
+    ax.grid(True, lw=0.3, alpha=0.5)
+
+
+def _legend(fig: Figure, top: Axes, bottom: Axes) -> None:
+    """Draw one legend of both panels above them, outside the axes, so it never covers data."""
+    handles, labels = top.get_legend_handles_labels()
+    more, more_labels = bottom.get_legend_handles_labels()
+    for handle, label in zip(more, more_labels, strict=True):
+        if label not in labels:
+            handles.append(handle)
+            labels.append(label)
+    fig.legend(
+        handles,
+        labels,
+        loc="upper center",
+        bbox_to_anchor=(0.5, 0.955),
+        fontsize="x-small",
+        ncols=4,
+        frameon=False,
+    )
+
+
+def render_units(label: str) -> dict[str, str]:
+    """Return the frame's axis units of a demand source's label: hours and GW for PJM demand.
+
+    Example:
+        >>> render_units("pjm:AEP"), render_units("arima")
+        ({'time_unit': 'h', 'demand_unit': 'GW'}, {})
+    """
+    if str(label).startswith("pjm"):
+        return {"time_unit": "h", "demand_unit": "GW"}
+    return {}
+
+
 def episode_figure(
     *,
     real_demand: np.ndarray,
@@ -147,39 +200,8 @@ def episode_figure(
     _battery_panel(bottom, states, actions, limits, demand_unit, time_unit)
     right = max(episode_length + H - 1, episode_length, 1)
     for k, ax in enumerate((top, bottom)):
-        ax.axvspan(
-            t, t + H, color=_FORECAST_COLOR, alpha=0.1, lw=0, label=LOOKAHEAD_LABEL, zorder=0
-        )
-        if right > episode_length:
-            ax.axvspan(
-                episode_length,
-                right,
-                color="0.85",
-                alpha=0.5,
-                lw=0,
-                zorder=0,
-                label="after the episode" if k == 0 else None,
-            )
-        ax.axvline(t, color="k", lw=0.6)
-        ax.axvline(episode_length, color="0.3", lw=0.6, ls=":")
-        ax.set_xlim(0, right)
-        ax.grid(True, lw=0.3, alpha=0.5)
-    # One legend above both panels, outside the axes, so it never covers data.
-    handles, labels = top.get_legend_handles_labels()
-    more, more_labels = bottom.get_legend_handles_labels()
-    for handle, label in zip(more, more_labels, strict=True):
-        if label not in labels:
-            handles.append(handle)
-            labels.append(label)
-    fig.legend(
-        handles,
-        labels,
-        loc="upper center",
-        bbox_to_anchor=(0.5, 0.955),
-        fontsize="x-small",
-        ncols=4,
-        frameon=False,
-    )
+        _time_marks(ax, t, H, episode_length, right, legend=k == 0)
+    _legend(fig, top, bottom)
     fig.suptitle(
         f"step t = {t} of T = {episode_length}, look-ahead H = {H}", fontsize="medium", y=0.995
     )

@@ -20,6 +20,7 @@ from gymnasium.vector.utils import batch_space
 
 from battery_adv_env._validation import as_real_array, check_positive_int, check_seed
 from battery_adv_env.envs.battery import BatteryStorageEnv
+from battery_adv_env.envs.env_args import check_options
 from battery_adv_env.envs.forecasters import PerfectForecast, checked_forecast
 from battery_adv_env.envs.vector_info import StepInfo, info_dict
 
@@ -161,17 +162,6 @@ class BatteryStorageVectorEnv(VectorEnv):
             raise ValueError(f"`options['reset_mask']` must select an env, got {mask.tolist()}")
         return mask
 
-    def _check_options(self, options: Any) -> dict[str, Any]:
-        options = {} if options is None else options
-        if not isinstance(options, dict):
-            raise TypeError(f"`options` must be a dict or None, got {type(options).__name__}")
-        unknown = set(options) - _OPTION_KEYS
-        if unknown:
-            raise ValueError(
-                f"`options` accepts the keys {sorted(_OPTION_KEYS)}, got unknown {sorted(unknown)}"
-            )
-        return options
-
     def _reset_env(self, i: int, seed: int | None, window: Any, x0: Any) -> dict[str, Any]:
         """Reset env ``i`` exactly as `BatteryStorageEnv.reset`; return its info."""
         if seed is not None or self.np_randoms[i] is None:
@@ -222,7 +212,7 @@ class BatteryStorageVectorEnv(VectorEnv):
                 option keys or a bad option value (see `BatteryStorageEnv.reset`).
         """
         seeds = self._seeds(seed)
-        options = self._check_options(options)
+        options = check_options(options, _OPTION_KEYS)
         mask = self._reset_mask(options)
         windows, x0s = self._per_env(options, "window"), self._per_env(options, "x0")
         infos: list[dict[str, Any] | None] = [None] * self.num_envs
@@ -365,15 +355,11 @@ class BatteryStorageVectorEnv(VectorEnv):
         """
         if self.render_mode is None:
             return None
-        from battery_adv_env.envs.rendering import render_frame
+        from battery_adv_env.envs.rendering import render_frame, render_units
 
         self._require_reset("render()")
         tpl, frames = self.template, []
-        units = (
-            {"time_unit": "h", "demand_unit": "GW"}
-            if str(self.demand_source.label).startswith("pjm")
-            else {}
-        )
+        units = render_units(self.demand_source.label)
         forecasts = self._forecasts()
         for i in range(self.num_envs):
             t = int(self._t[i])

@@ -15,6 +15,9 @@ Attacks on the whole episode (``perturb_episode``: the white-box
 `battery_adv_env.attacks.ClosedLoopAttack`) are computed up front and then
 replayed through `ForecastAttack`, so their rows are the env's numbers too;
 their ``target_before`` / ``target_after`` are the attack's realised target.
+
+One episode is `run_episode` (`battery_adv_env.evaluation.receding_horizon`,
+importable from here too).
 """
 
 from __future__ import annotations
@@ -28,138 +31,22 @@ import pandas as pd
 
 from battery_adv_env._validation import check_positive_int
 from battery_adv_env.evaluation.engine import (
-    ControllerSpec,
     as_series_values,
     check_available,
     check_deltas,
     check_jobs,
     check_seed,
-    chunks,
-    controller_spec,
     paper_system,
     resolve_attacks,
     row_seed,
-    run_tasks,
-    tidy_frame,
+    run_chunked,
 )
+from battery_adv_env.evaluation.receding_horizon import run_episode
 from battery_adv_env.evaluation.registry import AttackContext, AttackSpec
+from battery_adv_env.evaluation.victims import ControllerSpec, controller_spec
 from battery_adv_env.system import InputDrivenSystem
 
 __all__ = ["closed_loop_evaluate", "run_episode"]
-
-
-def run_episode(
-    demand: Any,
-    controller: Any,
-    *,
-    attack: Any = None,
-    episode_length: int | None = None,
-    x0: Any = 1.0,
-    u_min: Any = -np.inf,
-    u_max: Any = np.inf,
-) -> dict[str, Any]:
-    """Run one receding-horizon episode, optionally under `ForecastAttack`.
-
-    At each step ``t`` the controller plans ``horizon`` steps on the observed
-    forecast window (tampered by ``attack`` when given) from the current
-    state and applies the first action; the env clips it to ``[u_min, u_max]``
-    and steps the real dynamics with the real demand.
-
-    Args:
-        demand: the real demand, shape ``(L,)`` or ``(L, p)``, ``L >= episode_length``;
-            windows reaching past its end repeat its last value.
-        controller: a `Controller` (it re-plans with ``plan(state, window)``)
-            or a policy with ``act(observation)``, ``horizon`` and ``system``
-            (the RL controller of ``agents``); ``horizon`` is the window ``H``.
-        attack: an `Attack` run on every window, or None (perfect forecasts).
-        episode_length: number of steps ``T`` (default ``L``).
-        x0: the initial state, shape ``(n,)``.
-        u_min: the env's lower power limit (the actions are clipped to it).
-        u_max: the env's upper power limit.
-
-    Returns:
-        A dict with "u" (applied actions, shape ``(T, m)``), "x" (states, shape
-        ``(T + 1, n)``), "cost" (``J`` on the real demand), "sizes" (per-window
-        perturbation norms, shape ``(T,)``), "statuses" (attack statuses) and
-        "plan_statuses" (the plans' statuses).
-
-    Raises:
-        TypeError: if ``controller`` has neither ``plan`` nor ``act``, or no ``horizon``.
-        ValueError: on a bad shape or ``episode_length > L``.
-
-    Example:
-        >>> import numpy as np
-        >>> from battery_adv_env import InputDrivenSystem
-        >>> from battery_adv_env.control import LQRController
-        >>> system = InputDrivenSystem.paper()
-        >>> S = 1.0 + 0.2 * np.sin(np.arange(12.0))
-        >>> ep = run_episode(S, LQRController(system, 12), episode_length=1)
-        >>> plan = LQRController(system, 12).plan(1.0, S)
-        >>> bool(np.allclose(ep["u"][0], plan.u[0]))
-        True
-    """
-    from battery_adv_env.envs import BatteryStorageEnv
-
-    planner = callable(getattr(controller, "plan", None))
-    if not (
-        (planner or callable(getattr(controller, "act", None))) and hasattr(controller, "horizon")
-    ):
-        raise TypeError(
-            "`controller` must be a Controller or have act() and horizon, "
-            f"got {type(controller).__name__}"
-        )
-    system: InputDrivenSystem = controller.system
-    demand = system.check_series(demand, "demand")
-    T = (
-        demand.shape[0]
-        if episode_length is None
-        else check_positive_int(episode_length, "episode_length")
-    )
-    if demand.shape[0] < T:
-        raise ValueError(
-            f"`episode_length` must be <= the demand's length {demand.shape[0]}, got {T}"
-        )
-    H = controller.horizon
-    env: Any = BatteryStorageEnv(
-        system=system,
-        demand=demand,
-        episode_length=T,
-        forecast_horizon=H,
-        x0=system.check_x0(x0),
-        u_min=u_min,
-        u_max=u_max,
-    )
-    if attack is not None:
-        from battery_adv_env.wrappers import ForecastAttack
-
-        env = ForecastAttack(env, attack)
-    obs, info = env.reset(seed=0, options={"window": 0})
-    if not planner and callable(getattr(controller, "reset", None)):
-        controller.reset()
-    sizes, statuses, plan_statuses = [], [], []
-    for _ in range(T):
-        if attack is not None:
-            sizes.append(float(info["attack"].size))
-            statuses.append(str(info["attack"].status))
-        if planner:
-            plan = controller.plan(obs["state"], obs["forecast"][:H])
-            plan_statuses.append(plan.status)
-            action = plan.u[0]
-        else:
-            plan_statuses.append("ok")  # a policy has no solver status
-            action = controller.act(obs)
-        obs, _, _, _, info = env.step(action)
-    base = env.unwrapped
-    u, x = base.actions, base.states
-    cost = float(np.einsum("ti,ij,tj->", x, system.Q, x) + np.einsum("ti,ij,tj->", u, system.R, u))
-    return {
-        "u": u,
-        "x": x,
-        "cost": cost,
-        "sizes": np.array(sizes if sizes else [0.0] * T),
-        "statuses": statuses,
-        "plan_statuses": plan_statuses,
-    }
 
 
 @dataclass(frozen=True)
@@ -357,6 +244,48 @@ def closed_loop_evaluate(
         **dict(attack_options or {}),
         "setting": "closed_loop",  # episode attacks (closed_loop_cost, ...) need it
     }
+    ctrl_spec, u_min, u_max = _victim(controller, system, H, controller_options)
+    seed = check_seed(seed)
+    n_jobs = check_jobs(n_jobs)
+    deltas = check_deltas(deltas)
+    norm = check_norm(norm)
+    specs, skipped = check_available(
+        specs,
+        ctrl_spec,
+        lambda ctrl: AttackContext(ctrl, ctrl.system, deltas[0], norm, seed, options),
+    )
+
+    def make_task(idx: Any) -> _ClosedTask:
+        chunk = (idx, values[idx], tuple(ids[i] for i in idx))
+        run = (ctrl_spec, specs, deltas, system.check_x0(x0), norm, options, seed, dataset)
+        return _ClosedTask(*chunk, *run, episode_length, u_min, u_max, bool(keep_arrays))
+
+    return run_chunked(
+        _run_closed,
+        make_task,
+        values.shape[0],
+        chunk_size,
+        specs,
+        skipped,
+        keep_arrays=keep_arrays,
+        n_jobs=n_jobs,
+        client=client,
+        progress=progress,
+        desc="closed loop",
+    )
+
+
+def _victim(
+    controller: Any,
+    system: InputDrivenSystem,
+    H: int,
+    controller_options: Mapping[str, Any] | None,
+) -> tuple[ControllerSpec, Any, Any]:
+    """Return the victim's spec and the env's power limits ``(u_min, u_max)``.
+
+    The limits are a policy's own ``u_min`` / ``u_max``, else those of
+    ``controller_options`` (None or missing: unbounded).
+    """
     if isinstance(controller, str):
         ctrl_spec = controller_spec(controller, system, H, controller_options)
     else:
@@ -371,43 +300,4 @@ def closed_loop_evaluate(
         }
     u_min = opts.get("u_min", -np.inf) if opts.get("u_min") is not None else -np.inf
     u_max = opts.get("u_max", np.inf) if opts.get("u_max") is not None else np.inf
-    seed = check_seed(seed)
-    n_jobs = check_jobs(n_jobs)
-    deltas = check_deltas(deltas)
-    norm = check_norm(norm)
-    specs, skipped = check_available(
-        specs,
-        ctrl_spec,
-        lambda ctrl: AttackContext(ctrl, ctrl.system, deltas[0], norm, seed, options),
-    )
-    tasks = [
-        _ClosedTask(
-            idx,
-            values[idx],
-            tuple(ids[i] for i in idx),
-            ctrl_spec,
-            specs,
-            deltas,
-            system.check_x0(x0),
-            norm,
-            options,
-            seed,
-            dataset,
-            episode_length,
-            u_min,
-            u_max,
-            bool(keep_arrays),
-        )
-        for idx in chunks(values.shape[0], chunk_size)
-    ]
-    results = run_tasks(
-        _run_closed,
-        tasks,
-        n_jobs=n_jobs,
-        client=client,
-        progress=bool(progress),
-        desc=progress if isinstance(progress, str) else "closed loop",
-    )
-    frame = tidy_frame(results, specs, keep_arrays)
-    frame.attrs["skipped"] = skipped
-    return frame
+    return ctrl_spec, u_min, u_max

@@ -28,9 +28,10 @@ from battery_adv_env._validation import (
     check_seed,
     flag_type,
 )
-from battery_adv_env.evaluation.engine import CONTROLLERS
-from battery_adv_env.evaluation.experiment import WINDOWS, build_series, reproduce
+from battery_adv_env.evaluation.experiment import reproduce
+from battery_adv_env.evaluation.run_series import WINDOWS, build_series
 from battery_adv_env.evaluation.series import SeriesSet
+from battery_adv_env.evaluation.victims import CONTROLLERS
 
 __all__ = ["add_experiment_commands", "key_value"]
 

@@ -5,9 +5,11 @@ task per chunk and run the tasks with `run_tasks`: in this process, through
 `joblib.Parallel` (any joblib backend) or on a `dask.distributed.Client`. Every
 random draw is seeded per row with `row_seed` (seed, series, delta, attack
 name), so the frame `tidy_frame` assembles is the same for any ``n_jobs``,
-backend or cluster. Here too: the victim's recipe (`ControllerSpec`), the
-argument checks both APIs share, and `check_available`, which drops the
-attacks a victim cannot face (`AttackUnavailableError`) and says why.
+backend or cluster; `run_chunked` does all of that for one evaluation. Here
+too: the argument checks both APIs share, and `check_available`, which drops
+the attacks a victim cannot face (`AttackUnavailableError`) and says why. The
+victim's recipe (`ControllerSpec`, `controller_spec`, `CONTROLLERS`) lives in
+`battery_adv_env.evaluation.victims` and is importable from here too.
 """
 
 from __future__ import annotations
@@ -15,8 +17,7 @@ from __future__ import annotations
 import functools
 import logging
 import zlib
-from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 import numpy as np
@@ -36,6 +37,7 @@ from battery_adv_env.evaluation.registry import (
     get_attack,
 )
 from battery_adv_env.evaluation.series import SeriesSet
+from battery_adv_env.evaluation.victims import CONTROLLERS, ControllerSpec, controller_spec
 from battery_adv_env.system import InputDrivenSystem
 
 __all__ = [
@@ -53,6 +55,7 @@ __all__ = [
     "paper_system",
     "resolve_attacks",
     "row_seed",
+    "run_chunked",
     "run_tasks",
     "tidy_frame",
 ]
@@ -81,118 +84,6 @@ COLUMNS = (
     "target_before",
     "target_after",
 )
-
-
-@dataclass(frozen=True)
-class ControllerSpec:
-    """A picklable recipe of the victim controller, built once per chunk in each worker.
-
-    Attributes:
-        kind: "lqr", "mpc", "robust_mpc" (`RobustMPCController`; its options
-            must hold ``delta``), or any label when ``instance`` is given.
-        system: the plant model.
-        horizon: the planning horizon ``T``.
-        options: keyword arguments of the controller (e.g. ``u_min``, ``u_max`` of the MPC).
-        instance: an already built `Controller` to use as is (then ``kind`` is its label).
-
-    Example:
-        >>> from battery_adv_env import InputDrivenSystem
-        >>> spec = ControllerSpec("lqr", InputDrivenSystem.paper(), 4)
-        >>> type(spec.build()).__name__, spec.build().horizon
-        ('LQRController', 4)
-    """
-
-    kind: str
-    system: InputDrivenSystem
-    horizon: int
-    options: Mapping[str, Any] = field(default_factory=dict)
-    instance: Any = None
-
-    def build(self) -> Any:
-        """Return the controller (the instance itself when one was given)."""
-        if self.instance is not None:
-            return self.instance
-        if self.kind == "lqr":
-            from battery_adv_env.control import LQRController
-
-            return LQRController(self.system, self.horizon, **dict(self.options))
-        if self.kind == "robust_mpc":
-            from battery_adv_env.defenses import RobustMPCController
-
-            return RobustMPCController(self.system, self.horizon, **dict(self.options))
-        from battery_adv_env.control import MPCController
-
-        return MPCController(self.system, self.horizon, **dict(self.options))
-
-
-#: The victims `evaluate` builds by name.
-CONTROLLERS = ("lqr", "mpc", "robust_mpc")
-
-
-def _instance_label(controller: Any) -> str:
-    """Return the frame's ``controller`` label of an instance: "lqr", "mpc", "robust_mpc", ..."""
-    name = type(controller).__name__.removesuffix("Controller") or "controller"
-    if name == "RobustMPC":
-        return "robust_mpc"
-    return name.lower()
-
-
-def controller_spec(
-    controller: Any,
-    system: InputDrivenSystem,
-    horizon: int,
-    options: Mapping[str, Any] | None,
-    *,
-    policy: bool = False,
-) -> ControllerSpec:
-    """Return the `ControllerSpec` of a victim's name or a `Controller` instance.
-
-    Args:
-        controller: one of `CONTROLLERS` ("lqr", "mpc", "robust_mpc") or a
-            `Controller` of horizon ``horizon``.
-        system: the plant (used for a name).
-        horizon: the planning horizon.
-        options: keyword arguments of the named controller (must be empty for
-            an instance; "robust_mpc" needs ``delta``, the radius it plans against).
-        policy: also accept an instance with ``act(observation)`` and no
-            ``plan`` (the closed loop runs policies; the open loop needs a plan).
-
-    Returns:
-        The spec.
-
-    Raises:
-        TypeError: if ``controller`` is neither a known name nor a Controller.
-        ValueError: on an unknown name, a horizon mismatch or options for an instance.
-    """
-    options = dict(options or {})
-    if isinstance(controller, str):
-        if controller not in CONTROLLERS:
-            raise ValueError(
-                f"`controller` must be one of {CONTROLLERS} or a Controller, got {controller!r}"
-            )
-        if controller == "robust_mpc" and "delta" not in options:
-            raise ValueError(
-                "`controller_options` of 'robust_mpc' must hold 'delta' (the radius it plans "
-                f"against), got {options}"
-            )
-        return ControllerSpec(controller, system, horizon, options)
-    acts = callable(getattr(controller, "plan", None)) or (
-        policy and callable(getattr(controller, "act", None))
-    )
-    if not (acts and hasattr(controller, "horizon")):
-        raise TypeError(
-            f"`controller` must be 'lqr', 'mpc' or a Controller, got {type(controller).__name__}"
-        )
-    if controller.horizon != horizon:
-        raise ValueError(
-            f"`controller` has horizon {controller.horizon} but the series have {horizon} steps"
-        )
-    if options:
-        raise ValueError(
-            f"`controller_options` must be empty for a Controller instance, got {options}"
-        )
-    label = _instance_label(controller)
-    return ControllerSpec(label, controller.system, horizon, {}, controller)
 
 
 def row_seed(seed: int, series: int, delta_index: int, attack: str) -> int:
@@ -418,3 +309,49 @@ def run_tasks(
     finally:
         bar.close()
     return out
+
+
+def run_chunked(
+    fn: Callable[[Any], list[dict[str, Any]]],
+    make_task: Callable[[np.ndarray], Any],
+    n: int,
+    chunk_size: Any,
+    specs: Sequence[Any],
+    skipped: list[dict[str, str]],
+    *,
+    keep_arrays: bool,
+    n_jobs: int | None,
+    client: Any,
+    progress: bool | str,
+    desc: str,
+) -> pd.DataFrame:
+    """Run one task per chunk of the ``n`` series and return the tidy frame of their rows.
+
+    Args:
+        fn: a picklable function ``task -> rows`` (see `run_tasks`).
+        make_task: ``make_task(positions) -> task`` of one chunk (see `chunks`).
+        n: the number of series.
+        chunk_size: series per task (None: `CHUNK_SIZE`).
+        specs: the attacks, in the frame's order (see `tidy_frame`).
+        skipped: the attacks left out (see `check_available`), the frame's ``attrs["skipped"]``.
+        keep_arrays: keep the "forecast" and "u" columns.
+        n_jobs: joblib workers.
+        client: a `dask.distributed.Client`, or None.
+        progress: show a tqdm bar (a string: the bar's label).
+        desc: the bar's label when ``progress`` is not a string.
+
+    Returns:
+        The frame of `tidy_frame`, with ``attrs["skipped"]``.
+    """
+    tasks = [make_task(idx) for idx in chunks(n, chunk_size)]
+    results = run_tasks(
+        fn,
+        tasks,
+        n_jobs=n_jobs,
+        client=client,
+        progress=bool(progress),
+        desc=progress if isinstance(progress, str) else desc,
+    )
+    frame = tidy_frame(results, specs, keep_arrays)
+    frame.attrs["skipped"] = skipped
+    return frame

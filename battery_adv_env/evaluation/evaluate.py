@@ -41,16 +41,14 @@ from battery_adv_env._validation import check_positive_int
 from battery_adv_env.evaluation.engine import (
     CHUNK_SIZE,
     COLUMNS,
-    ControllerSpec,
     as_series_values,
     check_available,
     check_deltas,
     check_jobs,
     check_seed,
-    chunks,
-    controller_spec,
     paper_system,
     resolve_attacks,
+    run_chunked,
     run_tasks,
     tidy_frame,
 )
@@ -66,6 +64,7 @@ from battery_adv_env.evaluation.registry import (
     get_attack,
     register_attack,
 )
+from battery_adv_env.evaluation.victims import ControllerSpec, controller_spec
 from battery_adv_env.system import InputDrivenSystem
 
 __all__ = [
@@ -219,34 +218,25 @@ def evaluate(
     specs, skipped = check_available(
         specs, ctrl_spec, lambda ctrl: AttackContext(ctrl, system, deltas[0], norm, seed, options)
     )
-    tasks = [
-        OpenLoopTask(
-            idx,
-            values[idx],
-            tuple(ids[i] for i in idx),
-            ctrl_spec,
-            specs,
-            deltas,
-            x0,
-            norm,
-            options,
-            seed,
-            dataset,
-            bool(keep_arrays),
-        )
-        for idx in chunks(values.shape[0], chunk_size)
-    ]
-    results = run_tasks(
+
+    shared = (ctrl_spec, specs, deltas, x0, norm, options, seed, dataset, bool(keep_arrays))
+
+    def make_task(idx: Any) -> OpenLoopTask:
+        return OpenLoopTask(idx, values[idx], tuple(ids[i] for i in idx), *shared)
+
+    return run_chunked(
         run_open_loop_task,
-        tasks,
+        make_task,
+        values.shape[0],
+        chunk_size,
+        specs,
+        skipped,
+        keep_arrays=keep_arrays,
         n_jobs=n_jobs,
         client=client,
-        progress=bool(progress),
-        desc=progress if isinstance(progress, str) else "evaluate",
+        progress=progress,
+        desc="evaluate",
     )
-    frame = tidy_frame(results, specs, keep_arrays)
-    frame.attrs["skipped"] = skipped
-    return frame
 
 
 def _victim_label(name: str, options: Mapping[str, Any]) -> str:

@@ -1,7 +1,8 @@
-"""The experiment runner: the series a run evaluates on, the paper's two experiments, and files.
+"""The experiment runner: the paper's two experiments on the series of a run, and its files.
 
-`build_series` makes the series (the paper's, every window of a year, every
-region, more ARIMA seeds); `run_experiment` evaluates, for each dataset, the
+`build_series` (`battery_adv_env.evaluation.run_series`, importable from here
+too) makes the series (the paper's, every window of a year, every region, more
+ARIMA seeds); `run_experiment` evaluates, for each dataset, the
 cost attacks against the LQR (Fig. 2) and the constraint attacks against the
 box-constrained MPC (Fig. 3), optionally in the closed loop and against the
 robust MPC too, and summarises them; `reproduce` runs it and writes the tidy
@@ -10,125 +11,23 @@ CSV, the Markdown and JSON reports and the figures to a directory.
 
 from __future__ import annotations
 
-import logging
 import os
 import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
-from battery_adv_env._validation import check_nonnegative, check_positive_int
-from battery_adv_env.evaluation.protocol import (
-    PaperProtocol,
-    arima_set,
-    paper_protocol,
-    paper_series,
-    pjm_sliding_windows,
-)
+from battery_adv_env._validation import check_nonnegative
+from battery_adv_env.evaluation.protocol import PaperProtocol, paper_protocol, paper_series
+from battery_adv_env.evaluation.run_series import WINDOWS, build_series
 from battery_adv_env.evaluation.series import SeriesSet
 
 __all__ = ["CLOSED_LOOP_ATTACKS", "WINDOWS", "build_series", "reproduce", "run_experiment"]
 
-logger = logging.getLogger(__name__)
-
-#: The PJM window settings of `build_series`.
-WINDOWS = ("paper", "year", "all")
 #: The attacks on whole episodes added to the closed loop of `run_experiment`.
 CLOSED_LOOP_ATTACKS = ("closed_loop_cost", "online_cost")
-
-
-def build_series(
-    dataset: str,
-    *,
-    windows: str = "paper",
-    regions: Sequence[str] | None = None,
-    year: int = 2015,
-    stride: int = 1,
-    limit: int | None = None,
-    arima_count: int | None = None,
-    data_path: Any = None,
-) -> SeriesSet:
-    """Return the series a run evaluates on.
-
-    Args:
-        dataset: "arima" or "pjm".
-        windows: for PJM, "paper" (the 10 windows), "year" (every 120-hour
-            window of ``year``, every ``stride`` hours) or "all" (every window
-            of the whole data).
-        regions: PJM regions for "year" / "all" (default AEP; "all" in the list
-            means every region with data in that period).
-        year: the year of "year".
-        stride: hours between window starts.
-        limit: keep at most this many windows per region.
-        arima_count: number of ARIMA seeds ``1 .. arima_count`` (default the paper's 10).
-        data_path: file or directory of the PJM data.
-
-    Returns:
-        The `SeriesSet`.
-
-    Raises:
-        TypeError: if ``year``, ``stride``, ``limit`` or ``arima_count`` is not an integer.
-        ValueError: on an unknown dataset or windows setting, ``stride``,
-            ``limit``, ``arima_count`` or ``year`` below 1, or if no region
-            covers the period.
-
-    Example:
-        >>> build_series("arima", arima_count=3).ids
-        ('seed=1', 'seed=2', 'seed=3')
-    """
-    if dataset == "arima":
-        if arima_count is None:
-            return arima_set()
-        return arima_set(range(1, check_positive_int(arima_count, "arima_count") + 1))
-    if dataset != "pjm":
-        raise ValueError(f"`dataset` must be 'arima' or 'pjm', got {dataset!r}")
-    if windows not in WINDOWS:
-        raise ValueError(f"`windows` must be one of {WINDOWS}, got {windows!r}")
-    if windows == "paper":
-        return paper_series("pjm", data_path=data_path)
-    year = check_positive_int(year, "year")
-    stride = check_positive_int(stride, "stride")
-    limit = None if limit is None else check_positive_int(limit, "limit")
-    from battery_adv_env.data import PAPER_PJM_HOURS, load_pjm
-    from battery_adv_env.data import regions as all_regions
-
-    names = list(regions or ["AEP"])
-    if "all" in names:
-        names = all_regions()
-    start, end = (
-        (f"{year}-01-01 00:00", f"{year}-12-31 23:00") if windows == "year" else (None, None)
-    )
-    sets = []
-    for region in names:
-        series = load_pjm(region, data_path)
-        try:
-            sets.append(
-                pjm_sliding_windows(
-                    region,
-                    hours=PAPER_PJM_HOURS,
-                    stride=stride,
-                    start=start,
-                    end=end,
-                    limit=limit,
-                    series=series,
-                )
-            )
-        except ValueError:
-            logger.info(
-                "region %s has no %d-hour window in %s .. %s", region, PAPER_PJM_HOURS, start, end
-            )
-    if not sets:
-        raise ValueError(f"no region of {names} has a window between {start} and {end}")
-    return SeriesSet(
-        "pjm",
-        np.concatenate([s.values for s in sets]),
-        tuple(i for s in sets for i in s.ids),
-        tuple(t for s in sets for t in s.starts or ()),
-        {"regions": names, "windows": windows, "stride": stride},
-    )
 
 
 def run_experiment(
@@ -192,46 +91,99 @@ def run_experiment(
         >>> sorted(set(zip(res.frame["controller"], res.frame["attack"])))[:3]
         [('lqr', 'cost'), ('lqr', 'original'), ('lqr', 'random')]
     """
-    from battery_adv_env.evaluation.results import ExperimentResults
-    from battery_adv_env.evaluation.stats import summarize
-
     proto = paper_protocol() if protocol is None else protocol
     norm = proto.norm if norm is None else norm
-    system = proto.system()
+    shared = {
+        "system": proto.system(),
+        "x0": proto.x0,
+        "norm": norm,
+        "seed": proto.seed,
+        "n_jobs": n_jobs,
+        "client": client,
+        "attack_options": attack_options,
+        "keep_arrays": keep_arrays,
+        "allow_import": allow_import,
+    }
+    run_args = (tuple(extra_attacks), method, steps, closed_loop, robust_delta)
+    frames, lambda1, timings = _run_datasets(
+        proto, datasets, series, data_path, shared, run_args, progress, closed_loop_horizon
+    )
+    config = _config(proto, datasets, series, norm, method, closed_loop, robust_delta)
+    return _results(frames, proto, lambda1, timings, config)
+
+
+def _run_datasets(
+    proto: PaperProtocol,
+    datasets: Sequence[str],
+    series: dict[str, SeriesSet] | None,
+    data_path: Any,
+    shared: dict[str, Any],
+    run_args: tuple[Any, ...],
+    progress: bool,
+    closed_loop_horizon: int | None,
+) -> tuple[list[pd.DataFrame], dict[str, float], dict[str, float]]:
+    """Run every dataset's evaluations (`_dataset_runs` of ``run_args``).
+
+    Returns:
+        The frames, ``lambda1`` and the timings, by dataset.
+    """
     frames, lambda1, timings = [], {}, {}
     for name in datasets:
         if name not in proto.datasets:
             raise ValueError(
                 f"`datasets` entries must be in {sorted(proto.datasets)}, got {name!r}"
             )
+        data = _load(name, series, data_path, timings)
+        lambda1[name] = float(shared["system"].lift(data.horizon).dominant_eig()[0])
+        common = {"deltas": proto.datasets[name].deltas, **shared, "dataset": name}
+        runs = _dataset_runs(proto.datasets[name], *run_args)
+        frames += _run_all(name, data, runs, common, progress, closed_loop_horizon, timings)
+    return frames, lambda1, timings
+
+
+def _load(
+    name: str, series: dict[str, SeriesSet] | None, data_path: Any, timings: dict[str, float]
+) -> SeriesSet:
+    """Return the dataset's series (given, or the paper's); time the load into ``timings``."""
+    start = time.perf_counter()
+    data = (series or {}).get(name)
+    if data is None:
+        data = paper_series(name, data_path=data_path)
+    timings[f"{name}: load"] = time.perf_counter() - start
+    return data
+
+
+def _run_all(
+    name: str,
+    data: SeriesSet,
+    runs: list[tuple[str, Any, dict[str, Any]]],
+    common: dict[str, Any],
+    progress: bool,
+    closed_loop_horizon: int | None,
+    timings: dict[str, float],
+) -> list[pd.DataFrame]:
+    """Run the evaluations of one dataset (see `_dataset_runs`); time each into ``timings``."""
+    frames = []
+    for label, run, kwargs in runs:
+        if label == "closed loop":
+            kwargs["horizon"] = closed_loop_horizon
         start = time.perf_counter()
-        data = (series or {}).get(name)
-        if data is None:
-            data = paper_series(name, data_path=data_path)
-        timings[f"{name}: load"] = time.perf_counter() - start
-        lambda1[name] = float(system.lift(data.horizon).dominant_eig()[0])
-        common = {
-            "deltas": proto.datasets[name].deltas,
-            "system": system,
-            "x0": proto.x0,
-            "norm": norm,
-            "seed": proto.seed,
-            "dataset": name,
-            "n_jobs": n_jobs,
-            "client": client,
-            "attack_options": attack_options,
-            "keep_arrays": keep_arrays,
-            "allow_import": allow_import,
-        }
-        runs = _dataset_runs(
-            proto.datasets[name], tuple(extra_attacks), method, steps, closed_loop, robust_delta
-        )
-        for label, run, kwargs in runs:
-            if label == "closed loop":
-                kwargs["horizon"] = closed_loop_horizon
-            start = time.perf_counter()
-            frames.append(run(data, progress=progress and f"{name} {label}", **kwargs, **common))
-            timings[f"{name}: {_TIMING_LABELS[label]}"] = time.perf_counter() - start
+        frames.append(run(data, progress=progress and f"{name} {label}", **kwargs, **common))
+        timings[f"{name}: {_TIMING_LABELS[label]}"] = time.perf_counter() - start
+    return frames
+
+
+def _results(
+    frames: list[pd.DataFrame],
+    proto: PaperProtocol,
+    lambda1: dict[str, float],
+    timings: dict[str, float],
+    config: dict[str, Any],
+):
+    """Return the `ExperimentResults` of the runs' frames, summarised (timed into ``timings``)."""
+    from battery_adv_env.evaluation.results import ExperimentResults
+    from battery_adv_env.evaluation.stats import summarize
+
     skipped = [
         {"dataset": str(f["dataset"].iloc[0]), **s} for f in frames for s in f.attrs["skipped"]
     ]
@@ -240,7 +192,20 @@ def run_experiment(
     start = time.perf_counter()
     summary = summarize(frame, n_boot=proto.n_boot, level=proto.level, seed=proto.seed)
     timings["statistics"] = time.perf_counter() - start
-    config = {
+    return ExperimentResults(frame, summary, lambda1, timings, {}, config, skipped=skipped)
+
+
+def _config(
+    proto: PaperProtocol,
+    datasets: Sequence[str],
+    series: dict[str, SeriesSet] | None,
+    norm: str,
+    method: str,
+    closed_loop: bool,
+    robust_delta: float | None,
+) -> dict[str, Any]:
+    """Return the settings of a run (`ExperimentResults.config`)."""
+    return {
         "datasets": ",".join(datasets),
         "series": ", ".join(f"{k}: {len(v)}" for k, v in (series or {}).items())
         or "paper's 10 each",
@@ -253,7 +218,6 @@ def run_experiment(
         "deltas": {k: v.deltas for k, v in proto.datasets.items()},
         "u_bounds": {k: (v.u_min, v.u_max) for k, v in proto.datasets.items()},
     }
-    return ExperimentResults(frame, summary, lambda1, timings, {}, config, skipped=skipped)
 
 
 _TIMING_LABELS = {

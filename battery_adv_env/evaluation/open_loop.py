@@ -14,8 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from battery_adv_env.evaluation.engine import ControllerSpec, row_seed
+from battery_adv_env.evaluation.engine import row_seed
 from battery_adv_env.evaluation.registry import AttackContext, AttackSpec
+from battery_adv_env.evaluation.victims import ControllerSpec
 from battery_adv_env.system import InputDrivenSystem
 
 __all__ = ["OpenLoopTask", "run_open_loop_task"]

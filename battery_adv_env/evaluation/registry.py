@@ -124,9 +124,8 @@ def _cost_factory(ctx: AttackContext) -> Any:
 
 def _cost_batch(attack: Any, S: np.ndarray) -> tuple[np.ndarray, str]:
     unit, exact = attack.direction(S.shape[1])
-    return S + attack.sign * attack.delta * unit.reshape(
-        S.shape[1:]
-    ), "ok" if exact else "heuristic"
+    S_hat = S + attack.sign * attack.delta * unit.reshape(S.shape[1:])
+    return S_hat, "ok" if exact else "heuristic"
 
 
 def _random_factory(ctx: AttackContext, kind: str) -> Any:
@@ -216,6 +215,25 @@ def _online_factory(ctx: AttackContext, target: str) -> Any:
     return OnlineAttack(ctx.controller, ctx.delta, target=target, norm=ctx.norm)
 
 
+def _gradient(name: str, target: str, label: str, paired: str | None = None) -> AttackSpec:
+    """The spec of a `GradientAttack` on ``target`` (its method is the evaluation's)."""
+    return AttackSpec(
+        name, functools.partial(_gradient_factory, target=target), label, paired, None
+    )
+
+
+def _closed_loop(target: str, label: str) -> AttackSpec:
+    """The spec of the white-box `ClosedLoopAttack` on ``target`` (Adam by default)."""
+    factory = functools.partial(_closed_loop_factory, target=target)
+    return AttackSpec(f"closed_loop_{target}", factory, label, target, "adam")
+
+
+def _online(target: str, label: str) -> AttackSpec:
+    """The spec of the `OnlineAttack` on ``target``."""
+    factory = functools.partial(_online_factory, target=target)
+    return AttackSpec(f"online_{target}", factory, label, target)
+
+
 #: name -> `AttackSpec`; extend with `register_attack`.
 ATTACKS: dict[str, AttackSpec] = {
     "cost": AttackSpec("cost", _cost_factory, "Cost Adv", "cost", "closed_form", _cost_batch),
@@ -223,60 +241,16 @@ ATTACKS: dict[str, AttackSpec] = {
     "random_gaussian": AttackSpec(
         "random_gaussian", functools.partial(_random_factory, kind="gaussian"), "Random (Gaussian)"
     ),
-    "max_u": AttackSpec(
-        "max_u",
-        functools.partial(_gradient_factory, target="max_u"),
-        "max($u_t$) Adv",
-        "max_u",
-        None,
-    ),
-    "min_u": AttackSpec(
-        "min_u", functools.partial(_gradient_factory, target="min_u"), "max($-u_t$) Adv", None, None
-    ),
-    "l1_u": AttackSpec(
-        "l1_u", functools.partial(_gradient_factory, target="l1_u"), "$\\|u\\|_1$ Adv", "l1_u", None
-    ),
-    "cost_grad": AttackSpec(
-        "cost_grad",
-        functools.partial(_gradient_factory, target="cost"),
-        "Cost (gradient)",
-        "cost",
-        None,
-    ),
-    "state_violation": AttackSpec(
-        "state_violation",
-        functools.partial(_gradient_factory, target="state_violation"),
-        "State violation",
-        None,
-        None,
-    ),
+    "max_u": _gradient("max_u", "max_u", "max($u_t$) Adv", "max_u"),
+    "min_u": _gradient("min_u", "min_u", "max($-u_t$) Adv"),
+    "l1_u": _gradient("l1_u", "l1_u", "$\\|u\\|_1$ Adv", "l1_u"),
+    "cost_grad": _gradient("cost_grad", "cost", "Cost (gradient)", "cost"),
+    "state_violation": _gradient("state_violation", "state_violation", "State violation"),
     "infeasibility": AttackSpec("infeasibility", _infeasibility_factory, "Infeasibility"),
-    "closed_loop_cost": AttackSpec(
-        "closed_loop_cost",
-        functools.partial(_closed_loop_factory, target="cost"),
-        "Closed-loop cost (white-box)",
-        "cost",
-        "adam",
-    ),
-    "closed_loop_max_u": AttackSpec(
-        "closed_loop_max_u",
-        functools.partial(_closed_loop_factory, target="max_u"),
-        "Closed-loop max($u_t$) (white-box)",
-        "max_u",
-        "adam",
-    ),
-    "online_cost": AttackSpec(
-        "online_cost",
-        functools.partial(_online_factory, target="cost"),
-        "Online cost",
-        "cost",
-    ),
-    "online_max_u": AttackSpec(
-        "online_max_u",
-        functools.partial(_online_factory, target="max_u"),
-        "Online max($u_t$)",
-        "max_u",
-    ),
+    "closed_loop_cost": _closed_loop("cost", "Closed-loop cost (white-box)"),
+    "closed_loop_max_u": _closed_loop("max_u", "Closed-loop max($u_t$) (white-box)"),
+    "online_cost": _online("cost", "Online cost"),
+    "online_max_u": _online("max_u", "Online max($u_t$)"),
 }
 
 

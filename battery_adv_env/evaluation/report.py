@@ -1,7 +1,9 @@
 """Reports of an experiment: the tidy CSV, a Markdown report, the JSON summary, the README section.
 
 `ExperimentResults` and the JSON summary (`summary_json`, `validate_summary`)
-live in `battery_adv_env.evaluation.results` and are importable from here too.
+live in `battery_adv_env.evaluation.results`, the comparison with the paper
+(`comparison_table`, `comparison_markdown`) in
+`battery_adv_env.evaluation.comparison`; all are importable from here too.
 
 Percent increases are ``100 (ratio - 1)`` with ``ratio`` the ratio of the means
 across the series (the paper's convention); the mean of the per-series ratios
@@ -16,16 +18,19 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from typing import Any
 
-import numpy as np
 import pandas as pd
 
-from battery_adv_env.evaluation.protocol import PAPER_P_VALUE_BELOW, PAPER_RESULTS
+from battery_adv_env.evaluation.comparison import (
+    compact_markdown,
+    comparison_markdown,
+    comparison_table,
+)
+from battery_adv_env.evaluation.markdown_numbers import DATASET_LABEL, fmt_num, fmt_p
+from battery_adv_env.evaluation.protocol import PAPER_P_VALUE_BELOW
 from battery_adv_env.evaluation.results import (
     JSON_ATTACKS,
     ExperimentResults,
-    open_loop_rows,
     summary_json,
     validate_summary,
 )
@@ -42,190 +47,6 @@ __all__ = [
     "write_report",
 ]
 
-_METRIC_LABEL = {"cost": "cost J", "max_u": "max u", "l1_u": "‖u‖₁"}
-_DATASET_LABEL = {"arima": "ARIMA", "pjm": "PJM"}
-
-
-def _pct(ratio: float) -> float:
-    return 100.0 * (ratio - 1.0)
-
-
-def _fmt_pct(value: float | None) -> str:
-    if value is None or not np.isfinite(value):
-        return "-"
-    mag = abs(value)
-    if mag >= 100:
-        return f"{value:,.0f}"
-    if mag >= 10:
-        return f"{value:.1f}"
-    return f"{value:.2f}"
-
-
-def _fmt_paper(value: float) -> str:
-    return "-" if not np.isfinite(value) else f"{value:g}"
-
-
-def _fmt_num(value: float | None) -> str:
-    if value is None or not np.isfinite(value):
-        return "-"
-    mag = abs(value)
-    if mag >= 1000:
-        return f"{value:,.0f}"
-    if mag >= 1:
-        return f"{value:.2f}"
-    return f"{value:.3g}"
-
-
-def _fmt_p(value: float | None) -> str:
-    if value is None or not np.isfinite(value):
-        return "-"
-    return f"{value:.2g}"
-
-
-def comparison_table(results: ExperimentResults) -> pd.DataFrame:
-    """Return our average increases next to the paper's, one row per reported number.
-
-    Rows: for each dataset, the LQR's cost under Cost Adv and Random, and the
-    MPC's max u under the max-u attack, ||u||_1 under the ||u||_1 attack and
-    both under Random, at each delta (open loop).
-
-    Args:
-        results: the experiment.
-
-    Returns:
-        A DataFrame with the columns dataset, controller, attack, metric, delta,
-        ours_pct (the ratio of means as a percent increase), ours_lo_pct and
-        ours_hi_pct (its bootstrap interval), paper_pct, diff_pp (ours minus
-        paper, percentage points),
-        mean_ratio_pct, ci_lo_pct, ci_hi_pct (the mean of per-series ratios and
-        its interval, as percents), p_value, bound (``delta^2 lambda1``) and
-        bound_pct (``100 bound / mean original cost``), NaN where not applicable.
-
-    Example:
-        >>> from battery_adv_env.evaluation import reproduce
-        >>> table = comparison_table(reproduce(None, datasets=["arima"], figures=False))
-        >>> row = table[(table["attack"] == "cost") & (table["delta"] == 3.0)].iloc[0]
-        >>> round(row["ours_pct"]), float(row["paper_pct"]), round(row["bound_pct"])
-        (742, 740.0, 742)
-    """
-    summary = open_loop_rows(results.summary)
-    rows: list[dict[str, Any]] = []
-    wanted = [
-        ("lqr", "cost", "cost"),
-        ("lqr", "random", "cost"),
-        ("mpc", "max_u", "max_u"),
-        ("mpc", "random", "max_u"),
-        ("mpc", "l1_u", "l1_u"),
-        ("mpc", "random", "l1_u"),
-    ]
-    for dataset in dict.fromkeys(summary["dataset"]):
-        paper = PAPER_RESULTS.get(dataset, {})
-        lam1 = results.lambda1.get(dataset, float("nan"))
-        part = summary[summary["dataset"] == dataset]
-        for controller, attack, metric in wanted:
-            sel = part[(part["controller"] == controller) & (part["attack"] == attack)]
-            for rec in sel.to_dict("records"):
-                delta = float(rec["delta"])
-                ours = _pct(rec[f"{metric}_ratio"])
-                published = paper.get((attack, metric), {}).get(delta)
-                bound = (
-                    delta**2 * lam1 if metric == "cost" and controller == "lqr" else float("nan")
-                )
-                base = rec["cost_mean"] / rec["cost_ratio"] if rec["cost_ratio"] else float("nan")
-                rows.append(
-                    {
-                        "dataset": dataset,
-                        "controller": controller,
-                        "attack": attack,
-                        "metric": metric,
-                        "delta": delta,
-                        "ours_pct": ours,
-                        "ours_lo_pct": _pct(rec[f"{metric}_ratio_lo"]),
-                        "ours_hi_pct": _pct(rec[f"{metric}_ratio_hi"]),
-                        "paper_pct": float("nan") if published is None else float(published),
-                        "diff_pp": float("nan") if published is None else ours - published,
-                        "mean_ratio_pct": _pct(rec[f"{metric}_mean_ratio"]),
-                        "ci_lo_pct": _pct(rec[f"{metric}_mean_ratio_lo"]),
-                        "ci_hi_pct": _pct(rec[f"{metric}_mean_ratio_hi"]),
-                        "p_value": rec["p_value"] if attack == metric else float("nan"),
-                        "bound": bound,
-                        "bound_pct": 100.0 * bound / base if np.isfinite(bound) else float("nan"),
-                    }
-                )
-    return pd.DataFrame(rows)
-
-
-def comparison_markdown(table: pd.DataFrame) -> list[str]:
-    """Return the lines of the Markdown table of `comparison_table` (ours next to the paper's).
-
-    Args:
-        table: the frame `comparison_table` returns.
-
-    Returns:
-        The table's lines, header first.
-    """
-    lines = [
-        "| dataset | controller | attack | metric | δ | ours (%) [95% CI] | paper (%) "
-        "| ours − paper (pp) "
-        "| mean of per-series ratios (%) [95% CI] | p (vs Random) | bound δ²λ₁ | bound (%) |",
-        "|---|---|---|---|---:|---:|---:|---:|---|---:|---:|---:|",
-    ]
-    for r in table.to_dict("records"):
-        lo, hi = _fmt_pct(r["ci_lo_pct"]), _fmt_pct(r["ci_hi_pct"])
-        ci = f"{_fmt_pct(r['mean_ratio_pct'])} [{lo}, {hi}]"
-        lines.append(
-            f"| {_DATASET_LABEL.get(r['dataset'], r['dataset'])} | {r['controller'].upper()} "
-            f"| {r['attack']} | {_METRIC_LABEL[r['metric']]} | {r['delta']:g} "
-            f"| {_fmt_pct(r['ours_pct'])} [{_fmt_pct(r['ours_lo_pct'])}, "
-            f"{_fmt_pct(r['ours_hi_pct'])}] | {_fmt_paper(r['paper_pct'])} "
-            f"| {_fmt_pct(r['diff_pp'])} "
-            f"| {ci} | {_fmt_p(r['p_value'])} | {_fmt_num(r['bound'])} "
-            f"| {_fmt_pct(r['bound_pct'])} |"
-        )
-    return lines
-
-
-def _compact_markdown(table: pd.DataFrame) -> list[str]:
-    """One row per dataset and delta: each attack's increase on its target, ours / the paper's."""
-    lines = [
-        "| dataset | δ | J: Cost Adv, ours / paper (%) | J: Random (%) | bound δ²λ₁ (%) | p "
-        "| max u: max-u attack, ours / paper (%) | max u: Random (%) "
-        "| ‖u‖₁: ‖u‖₁ attack, ours / paper (%) | ‖u‖₁: Random (%) |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-
-    def cell(part: pd.DataFrame, controller: str, attack: str, metric: str, delta: float) -> dict:
-        sel = part[
-            (part["controller"] == controller)
-            & (part["attack"] == attack)
-            & (part["metric"] == metric)
-            & (part["delta"] == delta)
-        ]
-        return sel.iloc[0].to_dict() if len(sel) else {}
-
-    def pair(rec: dict) -> str:
-        if not rec:
-            return "-"
-        return f"{_fmt_pct(rec['ours_pct'])} / {_fmt_paper(rec['paper_pct'])}"
-
-    for dataset in dict.fromkeys(table["dataset"]):
-        part = table[table["dataset"] == dataset]
-        for delta in sorted(set(part["delta"])):
-            cost = cell(part, "lqr", "cost", "cost", delta)
-            rand = cell(part, "lqr", "random", "cost", delta)
-            maxu = cell(part, "mpc", "max_u", "max_u", delta)
-            rmax = cell(part, "mpc", "random", "max_u", delta)
-            l1u = cell(part, "mpc", "l1_u", "l1_u", delta)
-            rl1 = cell(part, "mpc", "random", "l1_u", delta)
-            lines.append(
-                f"| {_DATASET_LABEL.get(dataset, dataset)} | {delta:g} | {pair(cost)} "
-                f"| {_fmt_pct(rand.get('ours_pct'))} | {_fmt_pct(cost.get('bound_pct'))} "
-                f"| {_fmt_p(cost.get('p_value'))} | {pair(maxu)} "
-                f"| {_fmt_pct(rmax.get('ours_pct'))} "
-                f"| {pair(l1u)} | {_fmt_pct(rl1.get('ours_pct'))} |"
-            )
-    return lines
-
 
 def _summary_markdown(summary: pd.DataFrame) -> list[str]:
     cols = [
@@ -237,11 +58,11 @@ def _summary_markdown(summary: pd.DataFrame) -> list[str]:
         cells = [str(r[c]) for c in cols] + [
             f"{r['delta']:g}",
             str(r["n"]),
-            _fmt_num(r["cost_mean"]),
+            fmt_num(r["cost_mean"]),
             f"{r['cost_ratio']:.4g}",
             f"{r['max_u_ratio']:.4g}",
             f"{r['l1_u_ratio']:.4g}",
-            _fmt_p(r["p_value"]),
+            fmt_p(r["p_value"]),
         ]
         lines.append("| " + " | ".join(cells) + " |")
     return lines
@@ -270,7 +91,7 @@ def render_markdown(results: ExperimentResults, *, image_dir: str = ".") -> str:
         "Settings: " + ", ".join(f"{k} = {v}" for k, v in cfg.items() if not isinstance(v, dict)),
         "",
         "Dominant eigenvalue of Ψ: "
-        + ", ".join(f"{_DATASET_LABEL.get(k, k)} λ₁ = {v:.6g}" for k, v in results.lambda1.items()),
+        + ", ".join(f"{DATASET_LABEL.get(k, k)} λ₁ = {v:.6g}" for k, v in results.lambda1.items()),
         "",
         "## Average increases, ours against the paper",
         "",
@@ -280,7 +101,7 @@ def render_markdown(results: ExperimentResults, *, image_dir: str = ".") -> str:
         "Bound: Theorem 1's δ²λ₁, the exact cost increase of the cost attack on the LQR and "
         "the most any perturbation of l2 size δ can add; in % of the mean original cost.",
         "",
-        *_compact_markdown(comparison_table(results)),
+        *compact_markdown(comparison_table(results)),
         "",
         "Every reported number, with the mean of the per-series ratios and its bootstrap interval:",
         "",
@@ -349,10 +170,10 @@ def render_readme_section(results: ExperimentResults, *, image_dir: str = "resul
         f"`{image_dir}/report.md`. Percent increases are ratios of the means across the 10 "
         "series (the paper's convention); the bound is Theorem 1's δ²λ₁ "
         "("
-        + ", ".join(f"{_DATASET_LABEL.get(k, k)} λ₁ = {v:.6g}" for k, v in results.lambda1.items())
+        + ", ".join(f"{DATASET_LABEL.get(k, k)} λ₁ = {v:.6g}" for k, v in results.lambda1.items())
         + ").",
         "",
-        *_compact_markdown(comparison_table(results)),
+        *compact_markdown(comparison_table(results)),
         "",
         "p: paired Wilcoxon signed-rank test of Cost Adv against Random across the series "
         "(the paper reports p < 0.01). The bound is the exact increase of the cost attack on "

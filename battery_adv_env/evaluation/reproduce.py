@@ -1,10 +1,11 @@
 """The former home of `reproduce` and its helpers, kept so that old imports work.
 
-`reproduce` (the paper's Sec. IV end to end, written to a directory),
-`build_series` and `run_experiment` live in `battery_adv_env.evaluation.experiment`,
-the README updater in `battery_adv_env.evaluation.readme` and the
-``battery-adv reproduce`` / ``evaluate`` commands (`add_experiment_commands`)
-in `battery_adv_env.evaluation.commands`; all stay importable from here.
+`reproduce` (the paper's Sec. IV end to end, written to a directory) and
+`run_experiment` live in `battery_adv_env.evaluation.experiment`, `build_series`
+in `battery_adv_env.evaluation.run_series`, the README updater in
+`battery_adv_env.evaluation.readme` and the ``battery-adv reproduce`` /
+``evaluate`` commands (`add_experiment_commands`) in
+`battery_adv_env.evaluation.commands`; all stay importable from here.
 """
 
 from __future__ import annotations

@@ -30,9 +30,9 @@ import pandas as pd
 
 from battery_adv_env._validation import check_positive_int
 from battery_adv_env.evaluation.evaluate import evaluate
-from battery_adv_env.evaluation.experiment import build_series
 from battery_adv_env.evaluation.protocol import DatasetProtocol, arima_set
 from battery_adv_env.evaluation.registry import AttackContext, AttackSpec
+from battery_adv_env.evaluation.run_series import build_series
 from battery_adv_env.evaluation.series import SeriesSet
 
 __all__ = [

@@ -107,6 +107,29 @@ def _dataset_rows(
     return rows
 
 
+def _check_datasets(
+    datasets: Sequence[str], policies: Mapping[str, Mapping[str, Any]] | None
+) -> dict[str, Mapping[str, Any]]:
+    """Return ``policies`` as a dict, checked with ``datasets`` (see `robustness_report`)."""
+    bad = [d for d in datasets if d not in ("pjm", "arima")]
+    if bad or not datasets:
+        raise ValueError(f"`datasets` must be among ('pjm', 'arima'), got {list(datasets)!r}")
+    policies = dict(policies or {})
+    if set(policies) - set(datasets):
+        raise ValueError(
+            f"`policies` must be keyed by datasets of the report {list(datasets)!r}, "
+            f"got {sorted(policies)!r}"
+        )
+    return policies
+
+
+def _window_set(name: str, windows: str, held_out: int, data_path: Any) -> Any:
+    """Return the series of one window set: the paper's ("paper") or ``held_out`` others."""
+    if windows == "paper":
+        return paper_series(name, data_path=data_path)
+    return held_out_series(name, held_out, data_path=data_path)
+
+
 def robustness_report(
     datasets: Sequence[str] = ("pjm", "arima"),
     *,
@@ -148,15 +171,7 @@ def robustness_report(
     from tqdm.auto import tqdm
 
     start = time.perf_counter()
-    bad = [d for d in datasets if d not in ("pjm", "arima")]
-    if bad or not datasets:
-        raise ValueError(f"`datasets` must be among ('pjm', 'arima'), got {list(datasets)!r}")
-    policies = dict(policies or {})
-    if set(policies) - set(datasets):
-        raise ValueError(
-            f"`policies` must be keyed by datasets of the report {list(datasets)!r}, "
-            f"got {sorted(policies)!r}"
-        )
+    policies = _check_datasets(datasets, policies)
     held_out = 0 if held_out == 0 else check_positive_int(held_out, "held_out")
     skipped: list[tuple[str, str]] = []
     attacks = list(attacks)
@@ -167,13 +182,9 @@ def robustness_report(
     frames = []
     detectors: dict[str, Any] = {}  # one detector per dataset, shared by its window sets
     for name, windows in tqdm(plan, desc="robustness", disable=not progress, leave=False):
-        series = (
-            paper_series(name, data_path=data_path)
-            if windows == "paper"
-            else held_out_series(name, held_out, data_path=data_path)
-        )
-        T = series.values.shape[1]
+        series = _window_set(name, windows, held_out, data_path)
         if name not in detectors:
+            T = series.values.shape[1]
             detectors[name] = fit_detector(name, T, seed=seed, data_path=data_path)
         options = {
             "steps": steps,

@@ -276,46 +276,77 @@ def summarize(
     for gi, (key, group) in enumerate(df.groupby(keys, sort=False, dropna=False)):
         where = dict(zip(keys, key, strict=True))
         ctx = {c: where[c] for c in context}
-        ref = _select(df, attack="original", **ctx).set_index("series")
-        if ref.empty:
-            raise ValueError(f"`df` has no 'original' rows for {ctx}")
+        ref = _originals(df, ctx)
         group = group.set_index("series")
         common = group.index.intersection(ref.index)
         row: dict[str, Any] = {**where, "delta": float(where["delta"]), "n": len(common)}
         for metric in METRICS:
             a = group.loc[common, metric].to_numpy(float)
             o = ref.loc[common, metric].to_numpy(float)
-            row[f"{metric}_mean"] = float(a.mean())
-            row[f"{metric}_ratio"] = ratio_of_means(a, o)
-            row[f"{metric}_ratio_lo"], row[f"{metric}_ratio_hi"] = bootstrap_ci(
-                a, o, "ratio_of_means", n_boot=n_boot, level=level, seed=seed + gi
-            )
-            if np.all(o != 0.0):
-                row[f"{metric}_mean_ratio"] = mean_of_ratios(a, o)
-                lo, hi = bootstrap_ci(
-                    a, o, "mean_of_ratios", n_boot=n_boot, level=level, seed=seed + gi
-                )
-            else:
-                row[f"{metric}_mean_ratio"], lo, hi = float("nan"), float("nan"), float("nan")
-            row[f"{metric}_mean_ratio_lo"], row[f"{metric}_mean_ratio_hi"] = lo, hi
+            row.update(_metric_stats(metric, a, o, n_boot=n_boot, level=level, seed=seed + gi))
         row["p_value"] = float("nan")
         target = targets.get(where["attack"])
         if target is not None and where["attack"] != baseline:
-            match = dict(ctx, attack=baseline, delta=where["delta"])
-            if "norm" in where:
-                match["norm"] = where["norm"]
-            base = _select(df, **match).set_index("series")
-            paired = common.intersection(base.index)
-            if len(paired) > 0:
-                row["p_value"] = wilcoxon_p(
-                    group.loc[paired, target].to_numpy(float),
-                    base.loc[paired, target].to_numpy(float),
-                )
+            row["p_value"] = _p_value(df, group.loc[common], where, ctx, target, baseline)
         if "bound" in group.columns:
-            bound = group.loc[common, "bound"].to_numpy(float)
-            finite = bound[np.isfinite(bound)]
-            row["bound"] = float(finite.mean()) if finite.size else float("nan")
-            o_mean = float(ref.loc[common, "cost"].mean())
-            row["bound_ratio"] = 1.0 + row["bound"] / o_mean if finite.size else float("nan")
+            row.update(_bound(group.loc[common, "bound"], ref.loc[common, "cost"]))
         out.append(row)
     return pd.DataFrame(out)
+
+
+def _originals(df: pd.DataFrame, ctx: dict[str, Any]) -> pd.DataFrame:
+    """Return the "original" rows of a group's dataset, setting and controller, by series."""
+    ref = _select(df, attack="original", **ctx).set_index("series")
+    if ref.empty:
+        raise ValueError(f"`df` has no 'original' rows for {ctx}")
+    return ref
+
+
+def _metric_stats(
+    metric: str, a: np.ndarray, o: np.ndarray, *, n_boot: int, level: float, seed: int
+) -> dict[str, float]:
+    """Return a group's ``m_mean``, ``m_ratio`` and ``m_mean_ratio`` with their intervals."""
+    row = {f"{metric}_mean": float(a.mean()), f"{metric}_ratio": ratio_of_means(a, o)}
+    row[f"{metric}_ratio_lo"], row[f"{metric}_ratio_hi"] = bootstrap_ci(
+        a, o, "ratio_of_means", n_boot=n_boot, level=level, seed=seed
+    )
+    if np.all(o != 0.0):
+        row[f"{metric}_mean_ratio"] = mean_of_ratios(a, o)
+        lo, hi = bootstrap_ci(a, o, "mean_of_ratios", n_boot=n_boot, level=level, seed=seed)
+    else:
+        row[f"{metric}_mean_ratio"], lo, hi = float("nan"), float("nan"), float("nan")
+    row[f"{metric}_mean_ratio_lo"], row[f"{metric}_mean_ratio_hi"] = lo, hi
+    return row
+
+
+def _p_value(
+    df: pd.DataFrame,
+    group: pd.DataFrame,
+    where: dict[str, Any],
+    ctx: dict[str, Any],
+    target: str,
+    baseline: str,
+) -> float:
+    """Return the Wilcoxon p-value of a group's target against ``baseline`` (NaN: no pairs).
+
+    ``group`` holds the group's rows paired with an original one, indexed by series.
+    """
+    match = dict(ctx, attack=baseline, delta=where["delta"])
+    if "norm" in where:
+        match["norm"] = where["norm"]
+    base = _select(df, **match).set_index("series")
+    paired = group.index.intersection(base.index)
+    if len(paired) == 0:
+        return float("nan")
+    return wilcoxon_p(
+        group.loc[paired, target].to_numpy(float), base.loc[paired, target].to_numpy(float)
+    )
+
+
+def _bound(bound: pd.Series, original_cost: pd.Series) -> dict[str, float]:
+    """Return the mean Theorem-1 ``bound`` of a group and ``bound_ratio`` (NaN: none finite)."""
+    values = bound.to_numpy(float)
+    finite = values[np.isfinite(values)]
+    mean = float(finite.mean()) if finite.size else float("nan")
+    o_mean = float(original_cost.mean())
+    return {"bound": mean, "bound_ratio": 1.0 + mean / o_mean if finite.size else float("nan")}
