@@ -1,4 +1,4 @@
-"""`c_view` against numpy's reshape: the same values, strides and memory, and its refusals."""
+"""`c_view` against numpy's reshape (values, strides, memory, refusals); `c_fill`, `c_copy`."""
 
 import numpy as np
 import pytest
@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 from numba import njit
 from numba.core.errors import TypingError
 
-from battery_adv_env.control.qp.views import c_flat, c_view
+from battery_adv_env.control.qp.views import c_copy, c_fill, c_flat, c_view
 
 
 @njit
@@ -69,3 +69,34 @@ def test_a_strided_array_is_refused_at_compile_time():
 
     with pytest.raises(TypingError, match="C-contiguous"):
         strided(np.arange(8.0))
+
+
+@njit
+def _fill(a, v):
+    c_fill(a, v)
+
+
+@njit
+def _copy(dst, src):
+    c_copy(dst, src)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(1, 5), st.integers(1, 5), st.floats(-1e3, 1e3), st.integers(0, 2**31))
+def test_fill_and_copy_equal_numpy_assignment(a, b, v, seed):
+    rng = np.random.default_rng(seed)
+    arr = rng.normal(size=(a, b))
+    ref = arr.copy()
+    ref[...] = v
+    _fill(arr, v)
+    np.testing.assert_array_equal(arr, ref)
+    src = rng.normal(size=(a, b))
+    dst = rng.normal(size=(a, b))
+    _copy(dst, src)
+    np.testing.assert_array_equal(dst, src)
+    assert not np.shares_memory(dst, src)
+
+
+def test_copy_refuses_arrays_of_different_sizes():
+    with pytest.raises(ValueError, match="sizes differ"):
+        _copy(np.zeros((2, 3)), np.zeros((3, 3)))

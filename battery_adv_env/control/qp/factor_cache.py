@@ -107,28 +107,41 @@ def slot_views(facK, coupK, s):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def find_slot(keys, ucode, gsign, e_act):
-    """The slot holding the factorisation of this active set, or -1."""
-    T, m = ucode.shape
-    k = T * m
-    for s in range(keys.shape[0]):
-        row = keys[s]
-        if row[0] == 0.0 or (row[1] != 0.0) != e_act:
-            continue
-        same = True
-        for t in range(T):
-            for i in range(m):
-                j = t * m + i
-                free = ucode[t, i] == 0
-                sign_differs = e_act and free and row[2 + k + j] != gsign[t, i]
-                if (row[2 + j] == 0.0) != free or sign_differs:
-                    same = False
-                    break
-            if not same:
-                break
-        if same:
-            row[0] = _next_stamp(keys)
+    """The slot holding the factorisation of this active set, or -1.
+
+    Slots are compared most recently used first: a plan's first round usually
+    meets the active set the previous plan ended on.
+    """
+    K = keys.shape[0]
+    order = np.empty(K, dtype=np.int64)
+    for s in range(K):  # insertion sort by decreasing stamp (K <= SLOTS)
+        j = s
+        while j > 0 and keys[order[j - 1], 0] < keys[s, 0]:
+            order[j] = order[j - 1]
+            j -= 1
+        order[j] = s
+    for q in range(K):
+        s = order[q]
+        if _matches(keys[s], ucode, gsign, e_act):
+            keys[s, 0] = _next_stamp(keys)
             return s
     return -1
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _matches(row, ucode, gsign, e_act):
+    """Whether a key row holds this active set."""
+    if row[0] == 0.0 or (row[1] != 0.0) != e_act:
+        return False
+    T, m = ucode.shape
+    k = T * m
+    for t in range(T):
+        for i in range(m):
+            j = t * m + i
+            free = ucode[t, i] == 0
+            if (row[2 + j] == 0.0) != free or (e_act and free and row[2 + k + j] != gsign[t, i]):
+                return False
+    return True
 
 
 @njit(cache=True, error_model="numpy", inline="always")

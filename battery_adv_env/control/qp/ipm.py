@@ -39,6 +39,7 @@ from battery_adv_env.control.qp.status import (
     CODE_INACCURATE,
     CODE_OPTIMAL,
 )
+from battery_adv_env.control.qp.views import c_fill, c_flat
 
 __all__ = ["solve_mpc"]
 
@@ -176,14 +177,14 @@ def _start(A, B, Q2, R2, c, x0, E, has_E, kind, idx, sgn, h, esg, epi, fixed, uf
             gs0 = max(gs0, abs(acc))
     theta = opts[1] * xs0
     mu0 = opts[0] * gs0 * xs0
-    uf, xf, tf = u.reshape(-1), x.reshape(-1), tau.reshape(-1)
+    uf, xf, tf = c_flat(u), c_flat(x), c_flat(tau)
     for j in range(nc):
         s[j] = max(h[j] - gather(kind, idx, sgn, j, uf, xf, tf), theta)
         z[j] = mu0 / s[j]
     if has_E:
         ev[0] = max(E - energy_lhs(u, tau, esg, epi), theta)
         ev[1] = mu0 / ev[0]
-    lam[:, :] = 0.0
+    c_fill(lam, 0.0)
     return True
 
 
@@ -241,8 +242,8 @@ def _direction(A, B, R2, fixed, kind, idx, sgn, esg, epi, has_E, fac, it, res, d
         ru, rtau, rx, rdyn, zero_n, du1, ev[3],
         qx, qu, qtau, du, dx, dlam, dtau, dx1, dlam1,
     )  # fmt: skip
-    slack_directions(kind, idx, sgn, s, z, rp, rc, du.reshape(-1), dx.reshape(-1),
-                     dtau.reshape(-1), ds, dz)  # fmt: skip
+    slack_directions(kind, idx, sgn, s, z, rp, rc, c_flat(du), c_flat(dx),
+                     c_flat(dtau), ds, dz)  # fmt: skip
     dsE = -rpE - sigma
     return dsE, (-rcE - ev[1] * dsE) / ev[0]
 
@@ -296,9 +297,9 @@ def _newton_step(A, B, Q2, R2, kind, idx, sgn, esg, epi, fixed, has_E, opts, mu,
         trace[k, 3] = alpha
         trace[k, 4] = cent
     for y, d in ((u, du), (tau, dtau)):
-        _axpy(y.reshape(-1), alpha, d.reshape(-1))
+        _axpy(c_flat(y), alpha, c_flat(d))
     for y, d in ((x, dx), (lam, dlam)):
-        _axpy(y.reshape(-1), alpha, d.reshape(-1))
+        _axpy(c_flat(y), alpha, c_flat(d))
     _axpy(s, alpha, ds)
     _axpy(z, alpha, dz)
     if has_E:

@@ -6,6 +6,7 @@ from numba import njit
 
 from battery_adv_env.control.qp.riccati import riccati_solve
 from battery_adv_env.control.qp.status import KIND_U, KIND_X
+from battery_adv_env.control.qp.views import c_copy, c_fill, c_flat
 
 __all__ = [
     "barrier_weights",
@@ -40,12 +41,12 @@ def newton_direction(
     """Solve one Newton system; returns ``sigma = a_E' dv`` (the energy-row step)."""
     T, m = du.shape
     n = dx.shape[1]
-    qxf = qx.reshape(-1)
-    quf = qu.reshape(-1)
-    qtf = qtau.reshape(-1)
-    qxf[:] = rx.reshape(-1)
-    quf[:] = ru.reshape(-1)
-    qtf[:] = rtau.reshape(-1)
+    qxf = c_flat(qx)
+    quf = c_flat(qu)
+    qtf = c_flat(qtau)
+    c_copy(qx, rx)
+    c_copy(qu, ru)
+    c_copy(qtau, rtau)
     for j in range(kind.shape[0]):
         beta = (z[j] * rp[j] - rc[j]) / s[j]
         k = kind[j]
@@ -125,14 +126,12 @@ def slack_directions(kind, idx, sgn, s, z, rp, rc, duf, dxf, dtauf, ds, dz):
 @njit(cache=True, error_model="numpy")
 def barrier_weights(kind, idx, sgn, s, z, wx, wu, a, b, epi, T, m, unit):
     """Fill the diagonal Hessian terms ``sum_j w_j G_j' G_j`` (tau eliminated)."""
-    wx[:, :] = 0.0
-    wu[:, :] = 0.0
-    a[:, :] = 0.0
-    b[:, :] = 0.0
-    wxf = wx.reshape(-1)
-    wuf = wu.reshape(-1)
-    af = a.reshape(-1)
-    bf = b.reshape(-1)
+    for arr in (wx, wu, a, b):
+        c_fill(arr, 0.0)
+    wxf = c_flat(wx)
+    wuf = c_flat(wu)
+    af = c_flat(a)
+    bf = c_flat(b)
     for j in range(kind.shape[0]):
         w = 1.0 if unit else z[j] / s[j]
         k = kind[j]
@@ -220,12 +219,12 @@ def residuals(A, B, Q2, R2, c, kind, idx, sgn, h, esg, epi, E, has_E,
                 if t < T:
                     acc += A[j, i] * lam[t + 1, j]
             rx[t, i] = acc
-    ruf = ru.reshape(-1)
-    rtf = rtau.reshape(-1)
-    rxf = rx.reshape(-1)
-    uf = u.reshape(-1)
-    xf = x.reshape(-1)
-    tf = tau.reshape(-1)
+    ruf = c_flat(ru)
+    rtf = c_flat(rtau)
+    rxf = c_flat(rx)
+    uf = c_flat(u)
+    xf = c_flat(x)
+    tf = c_flat(tau)
     mu = 0.0
     for j in range(kind.shape[0]):
         k = kind[j]

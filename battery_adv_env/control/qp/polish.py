@@ -11,18 +11,19 @@ from numba import njit
 
 from battery_adv_env.control.qp.dense import chol, chol_solve
 from battery_adv_env.control.qp.riccati import riccati_factor, riccati_solve
-from battery_adv_env.control.qp.views import c_flat
+from battery_adv_env.control.qp.views import c_fill, c_flat
 
 __all__ = ["polish_on", "polish_solve", "polish_workspace"]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _fixed_values(ucode, ulo, uhi, ufix):
-    """Write the value of each fixed input entry into ``ufix`` (0 where free or held at zero)."""
+def _fixed_values(ucode, ulo, uhi, ufix, fixed):
+    """Write which inputs are fixed into ``fixed`` and their values into ``ufix`` (0 where free)."""
     T, m = ucode.shape
     for t in range(T):
         for i in range(m):
             cd = ucode[t, i]
+            fixed[t, i] = cd != 0
             if cd == 1 or cd == 4:
                 ufix[t, i] = ulo[t, i]
             elif cd == 2:
@@ -51,7 +52,7 @@ def _coupling_solves(A, B, R2, wu, fixed, fac, gsign, has_row_E, row_idx, coup):
                 for i in range(m):
                     qu[t, i] = 0.0 if fixed[t, i] else gsign[t, i]
         else:
-            qu[:, :] = 0.0
+            c_fill(qu, 0.0)
             qxf[row_idx[r - off]] = 1.0
         riccati_solve(
             A, B, R2, wu, fixed, zero_u, P, Huu, Lc, Kg, Acl, qx, qu, zero_e, zero_x, pv, kv,
@@ -71,20 +72,17 @@ def _coupling_multipliers(u, x, fixed, gsign, has_row_E, dE, row_idx, row_h, Uj,
     rhs = np.empty(nrow)
     xf = c_flat(x)
     for r in range(nrow):
-        if has_row_E and r == 0:
+        if has_row_E and r == 0:  # one pass for the right-hand side and the whole row
             acc = 0.0
+            for q in range(nrow):
+                Sc[0, q] = 0.0
             for t in range(T):
                 for i in range(m):
-                    if not fixed[t, i]:
-                        acc += gsign[t, i] * u[t, i]
+                    w = 0.0 if fixed[t, i] else gsign[t, i]
+                    acc += w * u[t, i]
+                    for q in range(nrow):
+                        Sc[0, q] -= w * Uj[q, t, i]
             rhs[r] = acc - dE
-            for q in range(nrow):
-                acc = 0.0
-                for t in range(T):
-                    for i in range(m):
-                        if not fixed[t, i]:
-                            acc += gsign[t, i] * Uj[q, t, i]
-                Sc[r, q] = -acc
         else:
             ri = row_idx[r - off]
             rhs[r] = xf[ri] - row_h[r - off]
@@ -145,9 +143,10 @@ def polish_workspace(T, n, m, nrow):
 
     ``fac = (P, Huu, Lc, Kg, Acl, pv, kv)`` is the factor, ``coup = (U, X, L)``
     the responses to ``nrow`` coupling rows, and ``work = (u, x, lam, zul, zuu,
-    zxl, zxu, g, ufix, zx, zu)`` the outputs (overwritten by every call), the
-    fixed values and two zero arrays of shapes ``(T + 1, n)`` and ``(T, m)`` that
-    `polish_on` reads as zero weights and zero linear terms (they must stay zero).
+    zxl, zxu, g, ufix, zx, zu, fixed)`` the outputs (overwritten by every call), the
+    fixed values, two zero arrays of shapes ``(T + 1, n)`` and ``(T, m)`` that
+    `polish_on` reads as zero weights and zero linear terms (they must stay zero)
+    and the mask of fixed inputs.
     """
     fac = (np.empty((T + 1, n, n)), np.empty((T, m, m)), np.empty((T, m, m)),
            np.empty((T, m, n)), np.empty((T, n, n)), np.empty((T + 1, n)),
@@ -155,7 +154,8 @@ def polish_workspace(T, n, m, nrow):
     coup = (np.empty((nrow, T, m)), np.empty((nrow, T + 1, n)), np.zeros((nrow, T + 1, n)))
     work = (np.empty((T, m)), np.empty((T + 1, n)), np.empty((T + 1, n)), np.empty((T, m)),
             np.empty((T, m)), np.empty((T + 1, n)), np.empty((T + 1, n)), np.empty((T, m)),
-            np.empty((T, m)), np.zeros((T + 1, n)), np.zeros((T, m)))  # fmt: skip
+            np.empty((T, m)), np.zeros((T + 1, n)), np.zeros((T, m)),
+            np.empty((T, m), dtype=np.bool_))  # fmt: skip
     return fac, coup, work
 
 
@@ -206,15 +206,13 @@ def polish_on(A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, energy_row, row_id
     this active set (the same ``ucode``, ``gsign`` and rows), so only the
     right-hand side is solved; otherwise both are computed into it.
     """
-    fixed = ucode != 0
-    u, x, lam, zul, zuu, zxl, zxu, g, ufix, zx, zu = work
-    _fixed_values(ucode, ulo, uhi, ufix)
+    u, x, lam, zul, zuu, zxl, zxu, g, ufix, zx, zu, fixed = work
+    _fixed_values(ucode, ulo, uhi, ufix, fixed)
     P, Huu, Lc, Kg, Acl, pv, kv = fac
-    zul[:, :] = 0.0
-    zuu[:, :] = 0.0
-    zxl[:, :] = 0.0
-    zxu[:, :] = 0.0
-    lam[0, :] = 0.0  # row 0 unused (the solve fills rows 1 .. T)
+    for a in (zul, zuu, zxl, zxu):
+        c_fill(a, 0.0)
+    for i in range(lam.shape[1]):
+        lam[0, i] = 0.0  # row 0 unused (the solve fills rows 1 .. T)
     nuE = 0.0
     if not factored and not riccati_factor(A, B, Q2, R2, zx, zu, fixed, P, Huu, Lc, Kg, Acl):
         return (False, u, x, lam, zul, zuu, zxl, zxu, nuE, g)

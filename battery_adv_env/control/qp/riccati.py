@@ -152,25 +152,35 @@ def _factor_1(a, b, q2, r2, wx, wu, fixed, P, Huu, Lc, Kg, Acl):
 
 @njit(cache=True, error_model="numpy")
 def _solve_1(a, b, r2, wu, fixed, ufix, P, Huu, Kg, Acl, qx, qu, e, x0, pv, kv, x, u, lam):
-    """`riccati_solve` for ``n = m = 1``."""
+    """`riccati_solve` for ``n = m = 1``.
+
+    Both passes are written so that the stage-to-stage dependency is two or three
+    multiply-adds: the division by ``Huu`` acts on terms known before the
+    previous stage's ``p`` (``k_t = alpha_t - beta_t p_{t+1}``), and the forward
+    pass steps ``x`` with the closed-loop ``Acl`` (``u_t`` hangs off that chain).
+    """
     T = wu.shape[0]
     p = qx[T, 0]
     pv[T, 0] = p
     for t in range(T - 1, -1, -1):
         Pn = P[t + 1, 0, 0]
         et = e[t, 0]
-        k = ufix[t, 0] if fixed[t, 0] else -(qu[t, 0] + b * (Pn * et + p)) / Huu[t, 0, 0]
+        if fixed[t, 0]:
+            k = ufix[t, 0]
+        else:
+            hi = 1.0 / Huu[t, 0, 0]
+            k = -(qu[t, 0] + b * Pn * et) * hi - (b * hi) * p
         kv[t, 0] = k
         if t >= 1:
-            y = Pn * (b * k + et) + p
-            p = qx[t, 0] + Kg[t, 0, 0] * (qu[t, 0] + (r2 + wu[t, 0]) * k) + Acl[t, 0, 0] * y
+            y = (Pn * b) * k + (Pn * et + p)
+            p = (qx[t, 0] + Kg[t, 0, 0] * (qu[t, 0] + (r2 + wu[t, 0]) * k)) + Acl[t, 0, 0] * y
             pv[t, 0] = p
     xt = x0
     x[0, 0] = xt
     for t in range(T):
-        ut = Kg[t, 0, 0] * xt + kv[t, 0]
-        u[t, 0] = ut
-        xt = a * xt + b * ut + e[t, 0]
+        kt = kv[t, 0]
+        u[t, 0] = Kg[t, 0, 0] * xt + kt
+        xt = Acl[t, 0, 0] * xt + (b * kt + e[t, 0])
         x[t + 1, 0] = xt
         lam[t + 1, 0] = P[t + 1, 0, 0] * xt + pv[t + 1, 0]
 

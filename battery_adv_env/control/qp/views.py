@@ -7,6 +7,10 @@ caches), while the views the solver needs are all of C-contiguous arrays, whose
 strides follow from the shape alone. `c_view` builds them directly: it shares
 the data and the owner of ``a``, so it is a view exactly as ``reshape`` would
 return, and it checks that the sizes agree.
+
+`c_fill` and `c_copy` are ``a[...] = v`` and ``dst[...] = src`` as single flat
+loops over such views, for the solver's per-iteration passes (zeroing the
+barrier weights, copying residuals into right-hand sides).
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ from numba.core.imputils import impl_ret_borrowed
 from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
-__all__ = ["c_flat", "c_view"]
+__all__ = ["c_copy", "c_fill", "c_flat", "c_view"]
 
 
 @intrinsic
@@ -78,3 +82,37 @@ def c_view(a, shape):
 def c_flat(a):
     """``a.reshape(-1)`` for a C-contiguous ``a``: the flat view of `c_view`."""
     return _view(a, (a.size,))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def c_fill(a, v):
+    """``a[...] = v`` for a C-contiguous ``a``, as one flat loop.
+
+    Example:
+        >>> import numpy as np
+        >>> from numba import njit
+        >>> @njit
+        ... def zeroed(a):
+        ...     c_fill(a, 0.0)
+        ...     return a
+        >>> zeroed(np.ones((2, 2))).tolist()
+        [[0.0, 0.0], [0.0, 0.0]]
+    """
+    f = c_flat(a)
+    for k in range(f.shape[0]):
+        f[k] = v
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def c_copy(dst, src):
+    """``dst[...] = src`` for C-contiguous arrays of the same size, as one flat loop.
+
+    Raises:
+        ValueError: if the sizes differ.
+    """
+    d = c_flat(dst)
+    s = c_flat(src)
+    if d.shape[0] != s.shape[0]:
+        raise ValueError("c_copy: the arrays' sizes differ")
+    for k in range(d.shape[0]):
+        d[k] = s[k]

@@ -44,7 +44,7 @@ from battery_adv_env.control.qp.status import (
     KIND_X,
     KKT_OPTIMAL,
 )
-from battery_adv_env.control.qp.views import c_flat, c_view
+from battery_adv_env.control.qp.views import c_copy, c_flat, c_view
 
 __all__ = [
     "new_state",
@@ -243,7 +243,7 @@ def warm_solve(fdata, idata, x0, S, state_i, state_f, cache, max_rounds, buf):
     xact = state_i[T * m : T * m + nc] != 0
     slots, (ufix, zx, zu) = _cache_views(cache, T, n, m)
     bu, bg, bzul, bzuu, bx, blam, bzxl, bzxu = _buffer_views(buf, T, n, m)
-    work = (bu, bx, blam, bzul, bzuu, bzxl, bzxu, bg, ufix, zx, zu)
+    work = (bu, bx, blam, bzul, bzuu, bzxl, bzxu, bg, ufix, zx, zu, np.empty((T, m), np.bool_))
     # stationarity tolerance inf: the full KKT test below decides acceptance
     res = active_set_rounds_on(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn, h, epi,
                                ucode, gsign, xact, state_f[T * m] != 0.0, state_f[T * m + 1],
@@ -259,9 +259,9 @@ def warm_solve(fdata, idata, x0, S, state_i, state_f, cache, max_rounds, buf):
         return CODE_FAILED, rounds, nuE, np.inf, np.inf, np.inf
     if rows > 0:  # the last round ran on new arrays (`polish_solve`): copy its point
         for dst, src in ((bu, u), (bg, g), (bzul, zul), (bzuu, zuu)):
-            dst[:, :] = src
+            c_copy(dst, src)
         for dst, src in ((blam, lam), (bzxl, zxl), (bzxu, zxu)):
-            dst[:, :] = src
+            c_copy(dst, src)
     kkt, obj, viol = certificate(A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, bu, blam, bzul, bzuu,
                                  bzxl, bzxu, nuE, bg, bx)  # fmt: skip
     code = CODE_OPTIMAL if kkt <= KKT_OPTIMAL else CODE_INACCURATE
