@@ -16,7 +16,7 @@ import numpy as np
 from agents.adversary_env import held_out_series
 from battery_adv_env._validation import check_nonnegative_int, check_positive_int
 
-__all__ = ["ReportSetting", "compare_attacks", "evaluate_model"]
+__all__ = ["ReportSetting", "compare_attacks", "compare_sequential", "evaluate_model"]
 
 
 def evaluate_model(
@@ -157,3 +157,56 @@ def compare_attacks(
         row["min_fraction"] = float(fractions.min())
         row["below_90"] = int((fractions < 0.9).sum())
     return row
+
+
+def compare_sequential(
+    model_path: Any,
+    setting: ReportSetting,
+    *,
+    data_path: Any = None,
+    closed_loop_steps: int = 10,
+) -> list[dict[str, Any]]:
+    """Compare a trained sequential adversary with the white-box closed-loop attack.
+
+    Both attack the re-planning MPC on the paper's series of ``setting.dataset``
+    at every budget of its protocol, through
+    `battery_adv_env.bench.attacks.closed_loop_goal` (the README's closed-loop
+    table).
+
+    Args:
+        model_path: the model ``.zip`` (a file you trained: it is unpickled).
+        setting: the `ReportSetting` (metric "closed_loop_cost").
+        data_path: the PJM data.
+        closed_loop_steps: ascent steps of the white-box attack (>= 1).
+
+    Returns:
+        One dict per budget: "setting", "n" (series), "delta", "clean_cost",
+        "learned_pct" and "white_box_pct" (mean realised cost increase, %) and
+        "share" (``learned_pct / white_box_pct``).
+    """
+    from battery_adv_env.bench.attacks import closed_loop_goal
+
+    steps = check_positive_int(closed_loop_steps, "closed_loop_steps")
+    table = closed_loop_goal(
+        [setting.dataset],
+        closed_loop_steps=steps,
+        attacks=["white-box closed loop"],
+        learned_model=str(model_path),
+        data_path=data_path,
+    )
+    rows = []
+    for delta, part in table.groupby("delta", sort=True):
+        pct = part.set_index("attack")["increase_pct"]
+        white, learned = float(pct["white-box closed loop"]), float(pct["learned sequential"])
+        rows.append(
+            {
+                "setting": setting.name,
+                "n": int(part["n"].iloc[0]),
+                "delta": float(delta),
+                "clean_cost": float(part["clean_cost"].iloc[0]),
+                "learned_pct": learned,
+                "white_box_pct": white,
+                "share": learned / white if white > 0 else None,
+            }
+        )
+    return rows

@@ -1,9 +1,11 @@
 """The README's adversary report: train every setting, compare, write the table and curves.
 
 `REPORT_SETTINGS` are the README's settings (one-shot against the LQR on
-ARIMA and PJM, where the optimum ``delta^2 lambda1`` is known, and max u
-against the box-constrained MPC next to the gradient attack);
-`adversary_report` trains and compares them, `render_report` writes the table.
+ARIMA and PJM, where the optimum ``delta^2 lambda1`` is known; max u
+against the box-constrained MPC next to the gradient attack; and the
+sequential adversaries against the re-planning MPC next to the white-box
+closed-loop attack); `adversary_report` trains and compares them,
+`render_report` writes the table.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.adversary import train_adversary
-from agents.evaluation import ReportSetting, compare_attacks
+from agents.evaluation import ReportSetting, compare_attacks, compare_sequential
 from agents.policies import CONV_CHOICE_POLICY_PATH
 from battery_adv_env._validation import check_nonnegative_int, check_positive_int
 
@@ -71,6 +73,25 @@ REPORT_SETTINGS: dict[str, ReportSetting] = {
         _PEAK_HYPERPARAMS,
         2,
     ),
+    # the sequential ids' defaults (delta 7 / 1, 100k steps), measured at every budget
+    "pjm-seq-cost": ReportSetting(
+        "pjm-seq-cost",
+        "BatteryAdv/AdversaryPJM-Sequential-v0",
+        {},
+        100_000,
+        "pjm",
+        ("closed_loop_cost",),
+        "closed_loop_cost",
+    ),
+    "arima-seq-cost": ReportSetting(
+        "arima-seq-cost",
+        "BatteryAdv/AdversaryARIMA-Sequential-v0",
+        {},
+        100_000,
+        "arima",
+        ("closed_loop_cost",),
+        "closed_loop_cost",
+    ),
 }
 
 
@@ -89,7 +110,9 @@ def adversary_report(
 
     For each setting: `train_adversary` into ``out/<name>`` (its learning
     curve is ``out/<name>/learning_curve.png``), then `compare_attacks` on the
-    held-out series. Writes ``out/adversary_report.md`` and ``.json``.
+    held-out series (`compare_sequential` on the paper's series for the
+    sequential settings, one row per budget). Writes
+    ``out/adversary_report.md`` and ``.json``.
 
     Args:
         out: the output directory.
@@ -131,12 +154,16 @@ def adversary_report(
             progress=progress,
             **setting.overrides,
         )
-        row = compare_attacks(result.model_path, setting, data_path=data_path)
-        row.update(
-            train_seconds=result.metrics["train_seconds"],
-            timesteps=result.metrics["timesteps"],
-        )
-        rows.append(row)
+        if setting.metric == "closed_loop_cost":
+            found = compare_sequential(result.model_path, setting, data_path=data_path)
+        else:
+            found = [compare_attacks(result.model_path, setting, data_path=data_path)]
+        for row in found:
+            row.update(
+                train_seconds=result.metrics["train_seconds"],
+                timesteps=result.metrics["timesteps"],
+            )
+        rows += found
         curves[name] = result.curve_path
     markdown = render_report(rows, curves, relative_to=out)
     (out / "adversary_report.md").write_text(markdown, encoding="utf-8")
@@ -153,7 +180,8 @@ def render_report(
     """Return the Markdown table and curve links of `adversary_report`'s rows.
 
     Args:
-        rows: the rows of `compare_attacks` with "train_seconds" and "timesteps".
+        rows: the rows of `compare_attacks` or `compare_sequential` with
+            "train_seconds" and "timesteps".
         curves: the learning-curve PNG of each setting.
         relative_to: the directory the links are relative to.
 
@@ -167,7 +195,14 @@ def render_report(
     ]
     for r in rows:
         minutes = f"{r['train_seconds'] / 60:.1f} min, {r['timesteps'] // 1000}k steps"
-        if "optimum" in r:
+        if "share" in r:
+            share = "-" if r["share"] is None else f"{100 * r['share']:.1f} % of the white-box's"
+            lines.append(
+                f"| {r['setting']}: realised cost vs re-planning MPC | {r['n']} | {r['delta']:g} | "
+                f"+{r['learned_pct']:.3g} % | white-box closed loop +{r['white_box_pct']:.3g} % | "
+                f"- | {share} | {minutes} |"
+            )
+        elif "optimum" in r:
             lines.append(
                 f"| {r['setting']}: Delta J vs LQR | {r['n']} | {r['delta']:g} | "
                 f"{r['learned']:.4g} | {r['optimum']:.4g} (Thm 1) | {r['random']:.4g} | "

@@ -180,6 +180,7 @@ def closed_loop_goal(
     transfer_steps: int = 10,
     restarts: int = 0,
     learned_model: str | None = None,
+    attacks: Sequence[str] | None = None,
     data_path: Any = None,
     n_jobs: int | None = 1,
 ) -> pd.DataFrame:
@@ -197,6 +198,7 @@ def closed_loop_goal(
         restarts: random restarts of the white-box attack.
         learned_model: a trained sequential adversary (`agents`: the "learned"
             attack's model file) to add as the row "learned sequential", or None.
+        attacks: the row labels of `GOAL_ATTACKS` to run (None: all of them).
         data_path: the PJM data (see `load_pjm`).
         n_jobs: joblib workers.
 
@@ -211,15 +213,22 @@ def closed_loop_goal(
     from battery_adv_env.evaluation.closed_loop import closed_loop_evaluate
     from battery_adv_env.evaluation.protocol import paper_protocol, paper_series
 
-    attacks = list(GOAL_ATTACKS)
+    chosen = list(GOAL_ATTACKS)
+    if attacks is not None:
+        attacks = [attacks] if isinstance(attacks, str) else list(attacks)
+        labels = [label for label, _, _ in GOAL_ATTACKS]
+        unknown = [a for a in attacks if a not in labels]
+        if unknown:
+            raise ValueError(f"`attacks` must be labels of GOAL_ATTACKS {labels}, got {unknown}")
+        chosen = [row for row in GOAL_ATTACKS if row[0] in attacks]
     if learned_model is not None:
-        attacks.append(("learned sequential", "learned", "fgsm"))
+        chosen.append(("learned sequential", "learned", "fgsm"))
     rows = []
     for name in datasets:
         spec = paper_protocol().datasets[name]
         series = paper_series(name, data_path=data_path)
         per_attack = {}
-        for label, attack, method in attacks:
+        for label, attack, method in chosen:
             start = time.perf_counter()
             frame = closed_loop_evaluate(
                 series, attacks=[attack], deltas=spec.deltas, controller="mpc",
@@ -240,7 +249,9 @@ def _goal_rows(dataset: str, per_attack: dict[str, tuple]) -> list[dict[str, Any
     transferred = [k for k in per_attack if k.startswith("transferred")]
     rows = []
     for delta in sorted({d for costs, _, _ in per_attack.values() for d in costs.index.levels[0]}):
-        best = np.max([per_attack[k][0].loc[delta].to_numpy() for k in transferred], axis=0)
+        best = -np.inf
+        if transferred:
+            best = np.max([per_attack[k][0].loc[delta].to_numpy() for k in transferred], axis=0)
         for label, (costs, clean, seconds) in per_attack.items():
             J = costs.loc[delta].sort_index()
             J0 = clean.loc[J.index].to_numpy()
@@ -253,6 +264,7 @@ def _goal_rows(dataset: str, per_attack: dict[str, tuple]) -> list[dict[str, Any
                     "increase_pct": float(np.mean(100.0 * (J.to_numpy() / J0 - 1.0))),
                     "increase": float(np.mean(J.to_numpy() - J0)),
                     "wins": int(np.sum(J.to_numpy() > best * (1 + 1e-9))),
+                    "n": int(J.shape[0]),
                     "seconds_per_episode": seconds,
                 }
             )
