@@ -56,7 +56,6 @@ def active_set_jacobian(A, B, C, Q2, R2, ucode, gsign, energy_row, row_idx):
     if not riccati_factor(A, B, Q2, R2, wx, wu, fixed, P, Huu, Lc, Kg, Acl):
         return False, J
     zu = np.zeros((T, m))
-    np.zeros((T + 1, n))
     ze = np.zeros((T, n))
     z0 = np.zeros(n)
     has_E = False
@@ -144,6 +143,13 @@ def _batched(A, B, C, R2, fixed, P, Lc, Kg, Acl, J, Jx):
     Riccati back-substitution (only columns at or after the stage are nonzero),
     then forward through the closed loop.
     """
+    kmat = _batched_backward(A, B, C, R2, fixed, P, Lc, Kg, Acl)
+    _batched_forward(A, B, C, Kg, kmat, J, Jx)
+
+
+@njit(cache=True, error_model="numpy")
+def _batched_backward(A, B, C, R2, fixed, P, Lc, Kg, Acl):
+    """The feedforward terms ``k_t`` of every right-hand side, shape ``(T m, T p)``."""
     T, m = fixed.shape
     n = A.shape[0]
     p = C.shape[1]
@@ -217,7 +223,16 @@ def _batched(A, B, C, R2, fixed, P, Lc, Kg, Acl, J, Jx):
                 _axpy(pn, i, Kg[t, k, i], Z, k, c0, Tp)
             for k in range(n):
                 _axpy(pn, i, Acl[t, k, i], Y, k, c0, Tp)
-    # forward: x_0 = 0, u_t = K x_t + k_t, x_{t+1} = A x_t + B u_t + E_t
+    return kmat
+
+
+@njit(cache=True, error_model="numpy")
+def _batched_forward(A, B, C, Kg, kmat, J, Jx):
+    """The forward pass (``x_0 = 0``, ``u_t = K_t x_t + k_t``, the dynamics) into ``J``, ``Jx``."""
+    T = Kg.shape[0]
+    n, m = B.shape
+    p = C.shape[1]
+    Tp = T * p
     X = np.zeros((n, Tp))
     Xn = np.zeros((n, Tp))
     for t in range(T):
