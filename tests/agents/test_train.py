@@ -127,7 +127,13 @@ def test_defaults_and_bad_arguments():
         "pjm-lqr-cost",
         "pjm-mpc-max_u",
         "arima-mpc-max_u",
+        "pjm-seq-cost",
+        "arima-seq-cost",
     }
+    for name in ("pjm-seq-cost", "arima-seq-cost"):  # the sequential ids at their defaults
+        seq_setting = REPORT_SETTINGS[name]
+        assert seq_setting.env_id.endswith("-Sequential-v0")
+        assert (seq_setting.metric, seq_setting.timesteps) == ("closed_loop_cost", 100_000)
     parser = argparse.ArgumentParser()
     add_agent_commands(parser.add_subparsers(dest="command"))
     with pytest.raises(SystemExit):
