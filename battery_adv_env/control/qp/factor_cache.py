@@ -112,19 +112,18 @@ def find_slot(keys, ucode, gsign, e_act):
     Slots are compared most recently used first: a plan's first round usually
     meets the active set the previous plan ended on.
     """
-    K = keys.shape[0]
-    order = np.empty(K, dtype=np.int64)
-    for s in range(K):  # insertion sort by decreasing stamp (K <= SLOTS)
-        j = s
-        while j > 0 and keys[order[j - 1], 0] < keys[s, 0]:
-            order[j] = order[j - 1]
-            j -= 1
-        order[j] = s
-    for q in range(K):
-        s = order[q]
+    last = np.inf
+    for _ in range(keys.shape[0]):  # kept slots by decreasing stamp (empty ones have 0)
+        s, top = -1, 0.0
+        for q in range(keys.shape[0]):
+            if top < keys[q, 0] < last:
+                s, top = q, keys[q, 0]
+        if s < 0:
+            break
         if _matches(keys[s], ucode, gsign, e_act):
             keys[s, 0] = _next_stamp(keys)
             return s
+        last = top
     return -1
 
 

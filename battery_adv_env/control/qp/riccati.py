@@ -151,7 +151,7 @@ def _factor_1(a, b, q2, r2, wx, wu, fixed, P, Huu, Lc, Kg, Acl):
 
 
 @njit(cache=True, error_model="numpy")
-def _solve_1(a, b, r2, wu, fixed, ufix, P, Huu, Kg, Acl, qx, qu, e, x0, pv, kv, x, u, lam):
+def _solve_1(b, r2, wu, fixed, ufix, P, Huu, Kg, Acl, qx, qu, e, x0, pv, kv, x, u, lam):
     """`riccati_solve` for ``n = m = 1``.
 
     Both passes are written so that the stage-to-stage dependency is two or three
@@ -225,7 +225,7 @@ def riccati_solve(
     n = A.shape[0]
     m = B.shape[1]
     if n == 1 and m == 1:
-        _solve_1(A[0, 0], B[0, 0], R2[0, 0], wu, fixed, ufix, P, Huu, Kg, Acl, qx, qu, e, xstart[0],
+        _solve_1(B[0, 0], R2[0, 0], wu, fixed, ufix, P, Huu, Kg, Acl, qx, qu, e, xstart[0],
                  pv, kv, x, u, lam)  # fmt: skip
         return
     v1 = np.empty(n)
