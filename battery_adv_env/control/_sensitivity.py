@@ -49,23 +49,45 @@ def active_set_jacobian(A, B, C, Q2, R2, ucode, gsign, energy_row, row_idx):
     Lc = np.empty((T, m, m))
     Kg = np.empty((T, m, n))
     Acl = np.empty((T, n, n))
-    pv = np.empty((T + 1, n))
-    kv = np.empty((T, m))
     wx = np.zeros((T + 1, n))
     wu = np.zeros((T, m))
     if not riccati_factor(A, B, Q2, R2, wx, wu, fixed, P, Huu, Lc, Kg, Acl):
         return False, J
-    zu = np.zeros((T, m))
-    ze = np.zeros((T, n))
-    z0 = np.zeros(n)
     has_E = False
     if energy_row:
         for t in range(T):
             for i in range(m):
                 if not fixed[t, i]:
                     has_E = True
+    Uj, Xj = _row_responses(A, B, R2, wu, fixed, gsign, has_E, row_idx, P, Huu, Lc, Kg, Acl)
+    Sc = _coupling_matrix(has_E, row_idx, fixed, gsign, Uj, Xj)
+    nrow = Sc.shape[0]
+    if nrow > 0 and not chol(Sc, nrow):
+        return False, J
+    Jx = np.zeros(((T + 1) * n, T * p)) if row_idx.shape[0] > 0 else np.zeros((0, T * p))
+    _batched(A, B, C, R2, fixed, P, Lc, Kg, Acl, J, Jx)
+    if nrow > 0:
+        _add_row_corrections(J, Jx, Sc, Uj, has_E, row_idx, fixed, gsign)
+    return True, J
+
+
+@njit(cache=True, error_model="numpy")
+def _row_responses(A, B, R2, wu, fixed, gsign, has_E, row_idx, P, Huu, Lc, Kg, Acl):
+    """``(Uj, Xj)``: the responses of the LQ problem to each coupling row's multiplier.
+
+    Row 0 is the energy row when ``has_E`` (its input gradient is ``gsign`` on the
+    free entries); the others put a unit on the stacked state ``row_idx[r]``.
+    Shapes ``(nrow, T, m)`` and ``(nrow, T + 1, n)``.
+    """
+    T, m = fixed.shape
+    n = A.shape[0]
     off = 1 if has_E else 0
     nrow = row_idx.shape[0] + off
+    zu = np.zeros((T, m))
+    ze = np.zeros((T, n))
+    z0 = np.zeros(n)
+    pv = np.empty((T + 1, n))
+    kv = np.empty((T, m))
     Uj = np.zeros((nrow, T, m))
     Xj = np.zeros((nrow, T + 1, n))
     Lj = np.zeros((nrow, T + 1, n))
@@ -84,6 +106,14 @@ def active_set_jacobian(A, B, C, Q2, R2, ucode, gsign, energy_row, row_idx):
                       Xj[r], Uj[r], Lj[r])  # fmt: skip
         if not (has_E and r == 0):
             qxf[row_idx[r - off]] = 0.0
+    return Uj, Xj
+
+
+@njit(cache=True, error_model="numpy")
+def _coupling_matrix(has_E, row_idx, fixed, gsign, Uj, Xj):
+    """The (symmetrised) Schur complement of the coupling rows, ``-D`` applied to the responses."""
+    off = 1 if has_E else 0
+    nrow = Uj.shape[0]
     Sc = np.empty((nrow, nrow))
     for r in range(nrow):
         for q in range(nrow):
@@ -93,36 +123,38 @@ def active_set_jacobian(A, B, C, Q2, R2, ucode, gsign, energy_row, row_idx):
             avg = 0.5 * (Sc[r, q] + Sc[q, r])
             Sc[r, q] = avg
             Sc[q, r] = avg
-    if nrow > 0 and not chol(Sc, nrow):
-        return False, J
-    Jx = np.zeros(((T + 1) * n, T * p)) if row_idx.shape[0] > 0 else np.zeros((0, T * p))
-    _batched(A, B, C, R2, fixed, P, Lc, Kg, Acl, J, Jx)
-    if nrow > 0:
-        # J += U dnu with Sc dnu = D J, for all columns at once (row-wise, contiguous)
-        Tp = T * p
-        DJ = np.zeros((nrow, Tp))
+    return Sc
+
+
+@njit(cache=True, error_model="numpy")
+def _add_row_corrections(J, Jx, Sc, Uj, has_E, row_idx, fixed, gsign):
+    """``J += U dnu`` with ``Sc dnu = D J``, all columns at once (``Sc`` factorised by `chol`)."""
+    T, m = fixed.shape
+    off = 1 if has_E else 0
+    nrow = Sc.shape[0]
+    Tp = J.shape[1]
+    DJ = np.zeros((nrow, Tp))
+    for r in range(nrow):
+        if has_E and r == 0:
+            for t in range(T):
+                for i in range(m):
+                    if not fixed[t, i]:
+                        _axpy(DJ, 0, gsign[t, i], J, t * m + i, 0, Tp)
+        else:
+            ri = row_idx[r - off]
+            for cc in range(Tp):
+                DJ[r, cc] = Jx[ri, cc]
+    vec = np.empty(nrow)
+    for cc in range(Tp):
         for r in range(nrow):
-            if has_E and r == 0:
-                for t in range(T):
-                    for i in range(m):
-                        if not fixed[t, i]:
-                            _axpy(DJ, 0, gsign[t, i], J, t * m + i, 0, Tp)
-            else:
-                ri = row_idx[r - off]
-                for cc in range(Tp):
-                    DJ[r, cc] = Jx[ri, cc]
-        vec = np.empty(nrow)
-        for cc in range(Tp):
+            vec[r] = DJ[r, cc]
+        chol_solve(Sc, vec, nrow)
+        for r in range(nrow):
+            DJ[r, cc] = vec[r]
+    for t in range(T):
+        for i in range(m):
             for r in range(nrow):
-                vec[r] = DJ[r, cc]
-            chol_solve(Sc, vec, nrow)
-            for r in range(nrow):
-                DJ[r, cc] = vec[r]
-        for t in range(T):
-            for i in range(m):
-                for r in range(nrow):
-                    _axpy(J, t * m + i, Uj[r, t, i], DJ, r, 0, Tp)
-    return True, J
+                _axpy(J, t * m + i, Uj[r, t, i], DJ, r, 0, Tp)
 
 
 @njit(cache=True, error_model="numpy")

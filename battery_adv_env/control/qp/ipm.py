@@ -309,6 +309,18 @@ def _newton_step(A, B, Q2, R2, kind, idx, sgn, esg, epi, fixed, has_E, opts, mu,
 
 
 @njit(cache=True, error_model="numpy")
+def _stop_code(k, max_iter, tol, pres, dres, gap, phist):
+    """The code ending the interior point method at iteration ``k``, or -1 to go on."""
+    if pres < tol and dres < tol and gap < tol:
+        return CODE_OPTIMAL
+    if k == max_iter:
+        return CODE_INACCURATE
+    if k >= 10 and pres > 1e-6 and pres > 0.9 * phist[k - 5]:
+        return CODE_FAILED  # the primal residual stalls: most likely infeasible
+    return -1
+
+
+@njit(cache=True, error_model="numpy")
 def solve_mpc(
     A, B, C, Q2, R2, ulo, uhi, xlo, xhi, E, x0, S,
     kind, idx, sgn, h, esg, fixed, ufixv, tol, max_iter, polish, trace, opts,
@@ -362,9 +374,7 @@ def solve_mpc(
             break
         iters = k
         if k < trace.shape[0]:
-            trace[k, 0] = gap
-            trace[k, 1] = pres
-            trace[k, 2] = dres
+            trace[k, 0], trace[k, 1], trace[k, 2] = gap, pres, dres
         if polish and gap < opts[3] and pres < opts[3] and dres < opts[3]:
             pol = polish_from_iterate(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn, h,
                                       esg, epi, fixed, u, s, z, ev[0], ev[1], gs, xs,
@@ -374,13 +384,9 @@ def solve_mpc(
             if pol[0]:
                 return finish(A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, pol[1], pol[3], pol[4],
                               pol[5], pol[6], pol[7], pol[8], pol[9], k, True, mu)  # fmt: skip
-        if pres < tol and dres < tol and gap < tol:
-            code = CODE_OPTIMAL
-            break
-        if k == max_iter:
-            break
-        if k >= 10 and pres > 1e-6 and pres > 0.9 * phist[k - 5]:
-            code = CODE_FAILED  # the primal residual stalls: most likely infeasible
+        stop = _stop_code(k, max_iter, tol, pres, dres, gap, phist)
+        if stop >= 0:
+            code = stop
             break
         if not _newton_step(A, B, Q2, R2, kind, idx, sgn, esg, epi, fixed, has_E, opts, mu, rpE,
                             fac, it, res, dirs, lin, zero, sl, ev, trace, k):  # fmt: skip
