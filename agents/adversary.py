@@ -238,9 +238,8 @@ def train_adversary(
         mode: "one_shot" or "sequential" (None: the id's).
         action_map: "sphere", "ball", "peak" or "stretch" (None: the id's).
         seed: seeds the algorithm and the envs (>= 0; training env ``i`` gets ``seed + i``).
-        eval_freq: steps between evaluations (default ``timesteps // 20``;
-            ``timesteps // 5`` in sequential mode, whose episodes cost ``2 T``
-            victim plans each).
+        eval_freq: steps between evaluations (default ``timesteps // 20``; ``timesteps // 5`` in
+            sequential mode, whose episodes cost ``2 T`` victim plans each).
         n_eval_episodes: held-out episodes per evaluation.
         final_episodes: held-out episodes of the final evaluation (None: every
             held-out window, in order).
@@ -260,38 +259,68 @@ def train_adversary(
             or a bad argument of the env.
         ImportError: if the "rl" extra is missing.
     """
-    from agents.metadata import adversary_metadata
-
     timesteps, seed, out = prepare_run(algo, timesteps, seed, threads, out)
     n_envs = check_positive_int(n_envs, "n_envs")
-    from stable_baselines3.common.monitor import Monitor
-
-    overrides = {"delta": delta, "norm": norm, "victim": victim, "target": target, "mode": mode}
-    overrides["action_map"] = action_map
-    make = dict(data_path=data_path, env_kwargs=env_kwargs, **overrides)
-    eval_env = Monitor(make_adversary_env(env_id, split="eval", **make))
-    eval_env.reset(seed=seed + 1)
-    train_env = _train_env(env_id, make, seed, out, n_envs)
+    make = dict(data_path=data_path, env_kwargs=env_kwargs, delta=delta, norm=norm, victim=victim)
+    make.update(target=target, mode=mode, action_map=action_map)
+    eval_env, train_env = _eval_env(env_id, make, seed), _train_env(env_id, make, seed, out, n_envs)
     base = eval_env.unwrapped  # the same settings as the training envs, held-out windows
     model = _build_model(algo, train_env, base, seed, out, hyperparams)
-    if eval_freq is None and base.mode == "sequential":
-        eval_freq = max(1, timesteps // 5)
     evals = dict(eval_freq=eval_freq, n_eval_episodes=n_eval_episodes, progress=progress)
+    train_seconds, model_path = _learn(model, eval_env, timesteps, out, algo, evals)
+    metrics = evaluate_model(model, eval_env.unwrapped, episodes=final_episodes, seed=seed + 2)
+    metrics.update(train_seconds=train_seconds, timesteps=timesteps)
+    run = {"env_id": env_id, "timesteps": timesteps, "seed": seed}
+    result = _write_run(out, model_path, base, algo, run, metrics, n_envs)
+    train_env.close()
+    eval_env.close()
+    return result
+
+
+def _eval_env(env_id: str, make: Mapping[str, Any], seed: int) -> Any:
+    """The monitored env on the held-out windows (``split="eval"``), reset with ``seed + 1``."""
+    from stable_baselines3.common.monitor import Monitor
+
+    eval_env = Monitor(make_adversary_env(env_id, split="eval", **make))
+    eval_env.reset(seed=seed + 1)
+    return eval_env
+
+
+def _learn(
+    model: Any, eval_env: Any, timesteps: int, out: Path, algo: str, evals: Mapping[str, Any]
+) -> tuple[float, Path]:
+    """`learn_and_save` with the `EvalCallback` on ``eval_env``: the seconds, the model's path.
+
+    ``evals`` holds its "eval_freq" (None: in sequential mode ``timesteps // 5``, else
+    `learn_and_save`'s default), "n_eval_episodes" and "progress".
+    """
+    evals = dict(evals)
+    if evals["eval_freq"] is None and eval_env.unwrapped.mode == "sequential":
+        evals["eval_freq"] = max(1, timesteps // 5)
     with warnings.catch_warnings():
         # SB3 warns when the eval env is not a SubprocVecEnv like the training envs (benign)
         warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
-        train_seconds, model_path = learn_and_save(
-            model, eval_env, timesteps, out, tb_log_name=algo, **evals
-        )
-    metrics = evaluate_model(model, eval_env.unwrapped, episodes=final_episodes, seed=seed + 2)
-    metrics.update(train_seconds=train_seconds, timesteps=timesteps)
-    meta = adversary_metadata(
-        base, algo=algo, env_id=env_id, timesteps=timesteps, seed=seed, eval=metrics, n_envs=n_envs
-    )
+        return learn_and_save(model, eval_env, timesteps, out, tb_log_name=algo, **evals)
+
+
+def _write_run(
+    out: Path,
+    model_path: Path,
+    base: Any,
+    algo: str,
+    run: Mapping[str, Any],
+    metrics: dict[str, Any],
+    n_envs: int,
+) -> TrainResult:
+    """Write the metadata (next to the final and the best model) and the curve; the result.
+
+    ``run`` holds the metadata's "env_id", "timesteps" and "seed".
+    """
+    from agents.metadata import adversary_metadata
+
+    meta = adversary_metadata(base, algo=algo, **run, eval=metrics, n_envs=n_envs)
     best = out / "best" / "best_model.zip"
     meta_file = _write_metadata(model_path, best, meta)
-    curve = _curve(out, base, env_id, algo, timesteps, meta["victim"])
-    train_env.close()
-    eval_env.close()
+    curve = _curve(out, base, run["env_id"], algo, run["timesteps"], meta["victim"])
     evals_file = out / "eval" / "evaluations.npz"
     return TrainResult(out, model_path, meta_file, best, out / "tb", curve, evals_file, metrics)

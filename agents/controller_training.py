@@ -129,52 +129,74 @@ def train_controller(
         ValueError: on an unknown algorithm, a negative seed or a count below 1.
         ImportError: if the "rl" extra is missing.
     """
-    from agents._extras import algo_class
-
     augment = _augmentation(adversarial)
     n_envs = check_positive_int(n_envs, "n_envs")
     timesteps, seed, out = prepare_run(algo, timesteps, seed, threads, out)
-    from stable_baselines3.common.monitor import Monitor
-
     train_env = _train_envs(env_id, reward_scale, augment, n_envs, seed, out, env_kwargs)
-    eval_env = Monitor(
-        make_controller_env(env_id, reward_scale=reward_scale, windows=range(1, 101), **env_kwargs)
-    )
-    eval_env.reset(seed=seed + 1)
-    params: dict[str, Any] = {"learning_starts": 1000} if algo in ("sac", "td3") else dict(ZOO_PPO)
-    params.update(dict(hyperparams or {}))
-    model = algo_class(algo)(
-        "MlpPolicy", train_env, seed=seed, verbose=0, tensorboard_log=str(out / "tb"), **params
-    )
+    eval_env = _eval_env(env_id, reward_scale, seed, env_kwargs)
+    model = _build_model(algo, train_env, seed, out, hyperparams)
     meta = _metadata(train_env.envs[0], algo, env_id, env_kwargs, timesteps, seed)
     meta["n_envs"] = n_envs
     if augment is not None:
-        meta["adversarial"] = {**augment, "attacks": list(augment["attacks"])}
-        live = RLController(model, metadata=meta)
-        for env in train_env.envs:
-            env.get_wrapper_attr("bind")(live)
-    seconds, model_path = learn_and_save(
-        model,
-        eval_env,
-        timesteps,
-        out,
-        eval_freq=eval_freq,
-        n_eval_episodes=n_eval_episodes,
-        progress=progress,
-        tb_log_name=algo,
-    )
+        _bind_live_policy(train_env, model, meta, augment)
+    evals = dict(eval_freq=eval_freq, n_eval_episodes=n_eval_episodes, progress=progress)
+    seconds, model_path = learn_and_save(model, eval_env, timesteps, out, tb_log_name=algo, **evals)
     meta["train_seconds"] = seconds
     meta_path = model_path.with_suffix(".json")
-    meta_path.write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
-    controller = RLController(model, metadata=meta)
-    metrics = clean_costs(controller, env_id, seeds=range(1, 11), **env_kwargs)
-    metrics.update(train_seconds=seconds, timesteps=timesteps)
-    meta["eval"] = metrics
-    meta_path.write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
+    metrics = _evaluate_and_record(model, meta, meta_path, env_id, env_kwargs)
     curve = plot_learning_curve(out, title=f"{env_id} controller ({algo})")
     train_env.close()
     eval_env.close()
     return ControllerTrainResult(out, model_path, meta_path, out / "tb", curve, metrics)
+
+
+def _eval_env(
+    env_id: str, reward_scale: float | None, seed: int, env_kwargs: Mapping[str, Any]
+) -> Any:
+    """The monitored evaluation env on the held-out ARIMA seeds 1 .. 100 (reset: ``seed + 1``)."""
+    from stable_baselines3.common.monitor import Monitor
+
+    eval_env = Monitor(
+        make_controller_env(env_id, reward_scale=reward_scale, windows=range(1, 101), **env_kwargs)
+    )
+    eval_env.reset(seed=seed + 1)
+    return eval_env
+
+
+def _build_model(
+    algo: str, train_env: Any, seed: int, out: Path, hyperparams: Mapping[str, Any] | None
+) -> Any:
+    """The SB3 model: `ZOO_PPO` for PPO, 1000 warm-up steps for SAC / TD3, then ``hyperparams``."""
+    from agents._extras import algo_class
+
+    params: dict[str, Any] = {"learning_starts": 1000} if algo in ("sac", "td3") else dict(ZOO_PPO)
+    params.update(dict(hyperparams or {}))
+    return algo_class(algo)(
+        "MlpPolicy", train_env, seed=seed, verbose=0, tensorboard_log=str(out / "tb"), **params
+    )
+
+
+def _bind_live_policy(
+    train_env: Any, model: Any, meta: dict[str, Any], augment: Mapping[str, Any]
+) -> None:
+    """Record ``augment`` in ``meta`` and let every training env's online attack see ``model``."""
+    meta["adversarial"] = {**augment, "attacks": list(augment["attacks"])}
+    live = RLController(model, metadata=meta)
+    for env in train_env.envs:
+        env.get_wrapper_attr("bind")(live)
+
+
+def _evaluate_and_record(
+    model: Any, meta: dict[str, Any], meta_path: Path, env_id: str, env_kwargs: Mapping[str, Any]
+) -> dict[str, Any]:
+    """Write ``meta``, score the controller on seeds 1 .. 10, rewrite ``meta`` with "eval"."""
+    meta_path.write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
+    controller = RLController(model, metadata=meta)
+    metrics = clean_costs(controller, env_id, seeds=range(1, 11), **env_kwargs)
+    metrics.update(train_seconds=meta["train_seconds"], timesteps=meta["timesteps"])
+    meta["eval"] = metrics
+    meta_path.write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
+    return metrics
 
 
 def _train_envs(

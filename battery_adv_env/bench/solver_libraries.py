@@ -3,14 +3,18 @@
 Per library, a factory ``make(instance) -> solve(forecast) -> u`` (`daqp_solver`,
 `piqp_solver`, ...) sets the library up once on the condensed or sparse QP of
 `battery_adv_env.bench.solver_problems` and then only updates the forecast's
-data; `battery_adv_env.bench.solvers.LIBRARIES` lists them. The libraries are
-the optional extra ``bench`` and are imported when a factory runs.
+data. `LIBRARIES` lists them, each a `Library` (one column of the table of
+`battery_adv_env.bench.solver_table`: the module, its factory and how it is
+used). The libraries are the optional extra ``bench`` and are imported when a
+factory runs (`Library.installed` tries the import).
 """
 
 from __future__ import annotations
 
+import importlib
 import warnings
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -27,6 +31,8 @@ from battery_adv_env.bench.solver_problems import (
 
 __all__ = [
     "CLARABEL_OPTIONS",
+    "LIBRARIES",
+    "Library",
     "Solve",
     "clarabel_solver",
     "cvxpy_solver",
@@ -191,3 +197,43 @@ def cvxpy_solver(inst: SolverInstance) -> Solve:
         return np.asarray(U.value).reshape(-1)
 
     return solve
+
+
+@dataclass(frozen=True)
+class Library:
+    """One column of the table: the module (and distribution) name, the factory, how it is used."""
+
+    key: str
+    module: str
+    make: Callable[[SolverInstance], Solve]
+    how: str
+
+    def installed(self) -> bool:
+        """Whether the library imports (a missing one is reported as "not installed")."""
+        try:
+            importlib.import_module(self.module)
+        except ImportError:
+            return False
+        return True
+
+
+LIBRARIES: tuple[Library, ...] = (
+    Library("DAQP", "daqp", daqp_solver,
+            "condensed dense QP, box as simple bounds, `daqp.Model` set up once (H factored "
+            "once); warm: the previous working set is kept"),
+    Library("PIQP", "piqp", piqp_solver,
+            "sparse stage-wise QP, `SparseSolver` set up once, `update(b=)` per call; eps_abs "
+            "1e-10, eps_rel 1e-14 (interior point, no warm start)"),
+    Library("ProxQP", "proxsuite", proxsuite_solver,
+            "condensed dense QP with box constraints, set up once; warm start from the previous "
+            "result; eps_abs 1e-8, eps_rel 1e-14, duality-gap check on (1e-8 / 1e-14)"),
+    Library("OSQP", "osqp", osqp_solver,
+            "sparse stage-wise QP, set up once (KKT factored once), `update(l=, u=)` per call; "
+            "warm start; eps 1e-6, polishing, max_iter 20000"),
+    Library("Clarabel", "clarabel", clarabel_solver,
+            "sparse stage-wise QP, set up once, `update(b=)` per call; tolerances 1e-15, "
+            "max_iter 50 (interior point, no warm start)"),
+    Library("cvxpy+Clarabel", "cvxpy", cvxpy_solver,
+            "cvxpy DPP problem compiled once (the forecast a parameter), Clarabel with the same "
+            "settings"),
+)  # fmt: skip

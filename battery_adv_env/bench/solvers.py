@@ -18,13 +18,9 @@ calls its median covers). A library that is not installed is reported as such.
 
 from __future__ import annotations
 
-import importlib
 import os
 import sys
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
-from importlib.metadata import PackageNotFoundError, version
 from typing import Any
 
 import numpy as np
@@ -32,14 +28,10 @@ import scipy.linalg
 
 from battery_adv_env._validation import check_positive_int
 from battery_adv_env.bench.solver_libraries import (
+    LIBRARIES,
+    Library,
     Solve,
-    clarabel_solver,
-    cvxpy_solver,
     daqp_model,
-    daqp_solver,
-    osqp_solver,
-    piqp_solver,
-    proxsuite_solver,
 )
 from battery_adv_env.bench.solver_problems import (
     CondensedQP,
@@ -47,6 +39,7 @@ from battery_adv_env.bench.solver_problems import (
     random_instance,
     scalar_instance,
 )
+from battery_adv_env.bench.solver_table import format_solver_table
 
 __all__ = [
     "HORIZONS",
@@ -65,46 +58,6 @@ DIM_HORIZON = HOT_HORIZON = 120
 #: Seconds of calls per library and row after which it stops (its median covers fewer calls).
 BUDGET_S = 10.0
 CHECK_TOL = 1e-6
-
-
-@dataclass(frozen=True)
-class Library:
-    """One column of the table: the module (and distribution) name, the factory, how it is used."""
-
-    key: str
-    module: str
-    make: Callable[[SolverInstance], Solve]
-    how: str
-
-    def installed(self) -> bool:
-        """Whether the library imports (a missing one is reported as "not installed")."""
-        try:
-            importlib.import_module(self.module)
-        except ImportError:
-            return False
-        return True
-
-
-LIBRARIES: tuple[Library, ...] = (
-    Library("DAQP", "daqp", daqp_solver,
-            "condensed dense QP, box as simple bounds, `daqp.Model` set up once (H factored "
-            "once); warm: the previous working set is kept"),
-    Library("PIQP", "piqp", piqp_solver,
-            "sparse stage-wise QP, `SparseSolver` set up once, `update(b=)` per call; eps_abs "
-            "1e-10, eps_rel 1e-14 (interior point, no warm start)"),
-    Library("ProxQP", "proxsuite", proxsuite_solver,
-            "condensed dense QP with box constraints, set up once; warm start from the previous "
-            "result; eps_abs 1e-8, eps_rel 1e-14, duality-gap check on (1e-8 / 1e-14)"),
-    Library("OSQP", "osqp", osqp_solver,
-            "sparse stage-wise QP, set up once (KKT factored once), `update(l=, u=)` per call; "
-            "warm start; eps 1e-6, polishing, max_iter 20000"),
-    Library("Clarabel", "clarabel", clarabel_solver,
-            "sparse stage-wise QP, set up once, `update(b=)` per call; tolerances 1e-15, "
-            "max_iter 50 (interior point, no warm start)"),
-    Library("cvxpy+Clarabel", "cvxpy", cvxpy_solver,
-            "cvxpy DPP problem compiled once (the forecast a parameter), Clarabel with the same "
-            "settings"),
-)  # fmt: skip
 
 
 def solver_instances(
@@ -330,73 +283,3 @@ def bench_solvers(
     for row in rows:
         row["load"] = load  # as the run ended, for `format_solver_table`
     return rows
-
-
-def _cell(row: dict, unit: float = 1.0) -> str:
-    if row.get("reference_ms") is None:
-        return row["status"]
-    text = f"{row['reference_ms'] * unit:.3g} ({row['ratio']:.2g}x)"
-    if row.get("calls", 0) < row.get("planned", 0):
-        text += f" [{row['calls']} calls]"
-    return text if row["status"] == "ok" else f"{text} **FAIL** {row['max_abs_diff']:.0e}"
-
-
-def format_solver_table(rows: list[dict]) -> str:
-    """Return the rows of `bench_solvers` as one Markdown table, a column per library.
-
-    Cells hold the library's median and its ratio to ours (above 1: ours is
-    faster); the hot-loop row is in microseconds per plan. A cell failing the
-    check against ours says **FAIL** and its largest deviation.
-
-    Example:
-        >>> lib = LIBRARIES[0]
-        >>> row = _row("T=8", 1.0, lib, "ok", reference_ms=2.0, max_abs_diff=1e-9, kind="sweep")
-        >>> format_solver_table([row]).splitlines()[4].split(" | ")[1:4]
-        ['1', '2 (2x)', '-']
-    """
-    keys = [lib.key for lib in LIBRARIES]
-    names = list(dict.fromkeys(r["name"] for r in rows))
-    measured = next((r["load"] for r in rows if r.get("load")), None)
-    if measured is None and hasattr(os, "getloadavg"):
-        measured = os.getloadavg()  # rows without a recorded load: the load now
-    load = ", ".join(f"{v:.2f}" for v in measured) if measured else "?"
-    threads = os.environ.get("OPENBLAS_NUM_THREADS", "unset")
-    calls = max((r.get("planned", 0) for r in rows), default=0)
-    lines = [
-        f"OPENBLAS_NUM_THREADS={threads}; {os.cpu_count()} CPUs, load average {load}; medians of "
-        f"{calls} interleaved calls on distinct forecasts (hot loop: mean per plan over "
-        f"{10 * calls} forecasts, median of 3 loops); (ratio) = library / ours, above 1: ours "
-        "is faster",
-        "",
-        "| problem | ours (ms) | " + " | ".join(keys) + " | fastest / ours | max abs(u - ours) |",
-        "|---|---:|" + "---:|" * len(keys) + "---:|---:|",
-    ]
-    for name in names:
-        group = {r["library"]: r for r in rows if r["name"] == name}
-        unit = 1e3 if next(iter(group.values())).get("kind") == "hot" else 1.0
-        timed = [r for r in group.values() if r.get("reference_ms") is not None]
-        ok = [r for r in timed if r["status"] == "ok"]
-        best = min(ok, key=lambda r: r["reference_ms"]) if ok else None
-        fastest = f"{best['ratio']:.2g}x ({best['library']})" if best else "-"
-        dev = max((r["max_abs_diff"] for r in timed), default=None)
-        cells = [_cell(group[k], unit) if k in group else "-" for k in keys]
-        label = f"{name} [us]" if unit != 1.0 else name
-        dev_text = f"{dev:.1e}" if dev is not None else "-"
-        ours = f"{next(iter(group.values()))['ours_ms'] * unit:.3g}"
-        lines.append(f"| {label} | {ours} | " + " | ".join(cells) + f" | {fastest} | {dev_text} |")
-    lines += ["", "How each library is used (versions as installed):", ""]
-    lines += [f"- {lib.key} {_version(lib)}: {lib.how}" for lib in LIBRARIES]
-    lines.append(
-        "- ours: `MPCController.plan`, warm-started from its own previous plan"
-        " (`jacobian_with_plan` in the jacobian row)."
-    )
-    return "\n".join(lines)
-
-
-def _version(lib: Library) -> str:
-    if not lib.installed():
-        return "(not installed)"
-    try:
-        return version(lib.module)
-    except PackageNotFoundError:
-        return "(not installed)"

@@ -15,7 +15,8 @@ This module gathers the public names of the modules that implement them, one
 concept each: `battery_adv_env.envs.adversary_env` (the env),
 `~.adversary_spaces` (action and observation maps), `~.adversary_reward`
 (targets and reward scale), `~.adversary_victim` (inner env, victim, one-shot
-score) and `~.adversary_registry` (the registered ids).
+score), `~.adversary_args` (argument checks) and `~.adversary_registry` (the
+registered ids).
 """
 
 from __future__ import annotations

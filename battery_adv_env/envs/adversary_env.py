@@ -7,7 +7,8 @@ tampered forecast, and the reward is the increase of a target (cost, max u,
 ``||u||_1``) over what the victim would have done on the true forecast.
 The action and observation maps live in `battery_adv_env.envs.adversary_spaces`,
 the reward in `battery_adv_env.envs.adversary_reward`, the inner env and the
-victim in `battery_adv_env.envs.adversary_victim`.
+victim in `battery_adv_env.envs.adversary_victim`, the argument checks in
+`battery_adv_env.envs.adversary_args`.
 """
 
 from __future__ import annotations
@@ -20,9 +21,15 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from battery_adv_env._validation import as_finite_array, check_nonnegative
+from battery_adv_env._validation import as_finite_array
+from battery_adv_env.envs.adversary_args import (
+    MODES,
+    check_positive,
+    check_settings,
+    check_windows,
+    victim_rows,
+)
 from battery_adv_env.envs.adversary_reward import (
-    ADVERSARY_TARGETS,
     clean_running_targets,
     default_reward_scale,
     initial_target,
@@ -30,7 +37,6 @@ from battery_adv_env.envs.adversary_reward import (
     relative_reward_scale,
 )
 from battery_adv_env.envs.adversary_spaces import (
-    ACTION_MAPS,
     check_delta,
     check_norm,
     flat_observation,
@@ -44,16 +50,6 @@ from battery_adv_env.envs.adversary_victim import (
 )
 
 __all__ = ["MODES", "AdversaryEnv"]
-
-#: The two settings: the paper's open-loop plan, or the receding-horizon closed loop.
-MODES = ("one_shot", "sequential")
-
-
-def _positive(value: Any, name: str) -> float:
-    out = check_nonnegative(value, name)
-    if out == 0:
-        raise ValueError(f"`{name}` must be > 0, got {value!r}")
-    return out
 
 
 class AdversaryEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -203,24 +199,15 @@ class AdversaryEnv(gym.Env[np.ndarray, np.ndarray]):
         windows: Sequence[Any] | None = None,
         render_mode: str | None = None,
     ) -> None:
-        if mode not in MODES:
-            raise ValueError(f"`mode` must be one of {MODES}, got {mode!r}")
-        if target not in ADVERSARY_TARGETS:
-            raise ValueError(f"`target` must be one of {ADVERSARY_TARGETS}, got {target!r}")
-        if action_map not in ACTION_MAPS:
-            raise ValueError(f"`action_map` must be one of {ACTION_MAPS}, got {action_map!r}")
-        if render_mode is not None:
-            raise ValueError(f"`render_mode` must be None (no rendering), got {render_mode!r}")
+        check_settings(mode, target, action_map, render_mode)
         self.render_mode = None
         self.mode, self.target_name, self.action_map = mode, target, action_map
         self.delta = check_delta(delta, positive=True)
         self.norm = check_norm(norm)
         self.obs_loc = float(as_finite_array(obs_loc, "obs_loc"))
-        self.obs_scale = _positive(obs_scale, "obs_scale")
-        self.obs_clip = _positive(obs_clip, "obs_clip")
-        if windows is not None and (isinstance(windows, (str, bytes)) or len(windows) == 0):
-            raise ValueError(f"`windows` must be a non-empty sequence or None, got {windows!r}")
-        self.windows = windows
+        self.obs_scale = check_positive(obs_scale, "obs_scale")
+        self.obs_clip = check_positive(obs_clip, "obs_clip")
+        self.windows = check_windows(windows)
 
         base = resolve_battery_env(env, env_kwargs)
         self.base = base
@@ -228,18 +215,13 @@ class AdversaryEnv(gym.Env[np.ndarray, np.ndarray]):
         self.episode_length = base.episode_length
         self.window = base.forecast_horizon
         self.victim = build_victim(victim, base, horizon)
-        rows = getattr(self.victim, "horizon", self.window)
-        if rows > self.window:
-            raise ValueError(
-                f"the victim's horizon {rows} must be <= the forecast window {self.window}"
-            )
-        self.rows = int(rows)
+        self.rows = victim_rows(self.victim, self.window)
         self._target = check_victim_api(self.victim, mode, target, self.system)
         self.relative_reward = reward_scale is None and mode == "sequential"
         self._fixed_scale = (
             default_reward_scale(self.system, self.rows, self.delta, self.norm, target)
             if reward_scale is None
-            else _positive(reward_scale, "reward_scale")
+            else check_positive(reward_scale, "reward_scale")
         )
         self.reward_scale = float("nan") if self.relative_reward else self._fixed_scale
         p = self.system.p

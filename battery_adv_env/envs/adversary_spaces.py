@@ -19,6 +19,7 @@ __all__ = [
     "ACTION_MAPS",
     "NORMS",
     "STRETCH_LIMIT",
+    "check_action_map",
     "check_delta",
     "check_norm",
     "flat_observation",
@@ -71,6 +72,21 @@ def check_delta(delta: Any, *, positive: bool = False) -> float:
     return out
 
 
+def check_action_map(action_map: Any) -> str:
+    """Return ``action_map`` if it is one of `ACTION_MAPS`.
+
+    Raises:
+        ValueError: otherwise, echoing it.
+
+    Example:
+        >>> check_action_map("peak")
+        'peak'
+    """
+    if action_map not in ACTION_MAPS:
+        raise ValueError(f"`action_map` must be one of {ACTION_MAPS}, got {action_map!r}")
+    return action_map
+
+
 def perturbation_from_action(
     action: Any,
     delta: float,
@@ -81,53 +97,48 @@ def perturbation_from_action(
 ) -> np.ndarray:
     """Map an action in ``[-1, 1]^k`` to a perturbation of norm at most ``delta``.
 
-    ``"sphere"`` (default): ``d = delta * a / ||a||`` (in the attack's norm), and
-    ``d = 0`` for ``a = 0``. Every point of the sphere ``||d|| = delta`` is
-    reached (``a = u / ||u||_inf`` gives ``delta * u`` for any unit ``u``; in
-    particular ``a = v1 / ||v1||_inf`` gives Theorem 1's ``delta * v1``). The
-    map is scale-free: only the direction of ``a`` matters, so a policy need not
-    learn a magnitude, and SB3's clipping of actions to the box never wastes
-    budget. The targets here grow with the perturbation's size (the LQR's cost
-    increase ``d' Psi d`` is a convex quadratic, maximal on the sphere), so the
-    full budget is the right choice.
+    ``"sphere"`` (default): ``d = delta * a / ||a||`` (in the attack's norm), and ``d = 0``
+    for ``a = 0``. Every point of the sphere ``||d|| = delta`` is reached (``a = u / ||u||_inf``
+    gives ``delta * u`` for any unit ``u``; in particular ``a = v1 / ||v1||_inf`` gives
+    Theorem 1's ``delta * v1``). The map is scale-free: only the direction of ``a`` matters,
+    so a policy need not learn a magnitude, and SB3's clipping of actions to the box never
+    wastes budget. The targets here grow with the perturbation's size (the LQR's cost
+    increase ``d' Psi d`` is a convex quadratic, maximal on the sphere), so the full budget
+    is the right choice.
 
-    ``"ball"``: ``d = delta * min(1, ||a||_inf) * a / ||a||``: onto the whole
-    ball (``a = (r / delta) u / ||u||_inf`` gives ``r u``), for targets whose
-    best perturbation may lie inside it.
+    ``"ball"``: ``d = delta * min(1, ||a||_inf) * a / ||a||``: onto the whole ball (``a = (r /
+    delta) u / ||u||_inf`` gives ``r u``), for targets whose best perturbation may lie inside it.
 
     ``"peak"``: ``d = delta * w / ||w||`` with ``w`` the bump of
-    `battery_adv_env.envs.adversary_basis.peak_direction`: the action is a
-    score per forecast entry, and the perturbation a localised push of the
-    forecast around the highest score (``rows`` time steps, time-major).
+    `battery_adv_env.envs.adversary_basis.peak_direction`: the action is a score per
+    forecast entry, and the perturbation a localised push of the forecast around the
+    highest score (``rows`` time steps, time-major).
 
-    ``"stretch"``: the sphere map of ``u = atanh(a)`` (``a`` clipped to
-    ``[-STRETCH_LIMIT, STRETCH_LIMIT]``): ``d = delta * u / ||u||``. It undoes
-    a ``tanh`` squashing of the action, so a policy whose Gaussian lives
-    before the ``tanh`` (`agents.policies.SquashedGaussianPolicy`) reads as
-    an unbounded Gaussian on the sphere map: its mean can grow along its
-    direction (shrinking the direction's relative noise) without ever being
-    clipped, so the ratios of its entries survive. Every point of the sphere
-    is reached (``a = tanh(c u)`` gives ``delta * u`` for any unit ``u`` and
-    ``c > 0`` small enough that no entry reaches the limit).
-
-    The result never exceeds the budget: a rounding excess is shrunk away.
+    ``"stretch"``: the sphere map of ``u = atanh(a)`` (``a`` clipped to ``[-STRETCH_LIMIT,
+    STRETCH_LIMIT]``): ``d = delta * u / ||u||``. It undoes a ``tanh`` squashing of the
+    action, so a policy whose Gaussian lives before the ``tanh``
+    (`agents.policies.SquashedGaussianPolicy`) reads as an unbounded Gaussian on the sphere
+    map: its mean can grow along its direction (shrinking the direction's relative noise)
+    without ever being clipped, so the ratios of its entries survive. Every point of the
+    sphere is reached (``a = tanh(c u)`` gives ``delta * u`` for any unit ``u`` and ``c > 0``
+    small enough that no entry reaches the limit).
 
     Args:
-        action: the action, any shape (flattened for the norm), entries in
-            ``[-1, 1]`` (larger entries are clipped).
+        action: the action, any shape (flattened for the norm), entries in ``[-1, 1]``
+            (larger entries are clipped).
         delta: the budget, >= 0.
         norm: "l2", "linf" or "l1".
         action_map: "sphere", "ball", "peak" or "stretch".
-        rows: the time steps of the action ("peak" only; default: every
-            entry is one step, ``p = 1``).
+        rows: the time steps of the action ("peak" only; default: every entry is one
+            step, ``p = 1``).
 
     Returns:
-        A new float64 array of the action's shape with ``||d|| <= delta``.
+        A new float64 array of the action's shape with ``||d|| <= delta``: the result never
+        exceeds the budget (a rounding excess is shrunk away).
 
     Raises:
         TypeError: if ``action`` is not numeric or ``delta`` not a real number.
-        ValueError: on a non-finite action, a negative budget, an unknown norm
-            or map.
+        ValueError: on a non-finite action, a negative budget, an unknown norm or map.
 
     Example:
         >>> import numpy as np
@@ -147,26 +158,34 @@ def perturbation_from_action(
     """
     a = np.clip(as_finite_array(action, "action"), -1.0, 1.0)
     delta = check_delta(delta)
-    norm = check_norm(norm)
-    if action_map not in ACTION_MAPS:
-        raise ValueError(f"`action_map` must be one of {ACTION_MAPS}, got {action_map!r}")
-    flat = a.reshape(-1)
-    if action_map == "peak" and flat.size:
-        flat = peak_direction(flat, flat.size if rows is None else rows)
-    elif action_map == "stretch":
-        flat = np.arctanh(np.clip(flat, -STRETCH_LIMIT, STRETCH_LIMIT))
+    order = _ORD[check_norm(norm)]
+    flat = _direction(a.reshape(-1), check_action_map(action_map), rows)
     peak = float(np.max(np.abs(flat))) if flat.size else 0.0
     if peak == 0.0 or delta == 0.0:
         return np.zeros_like(a)
     unit = flat / peak  # ||unit||_inf = 1: the norm below cannot underflow
     radius = delta * min(1.0, peak) if action_map == "ball" else delta
-    d = unit * (radius / float(np.linalg.norm(unit, ord=_ORD[norm])))
-    for k in range(60):  # shrink a rounding excess (at most a few ulps)
-        got = float(np.linalg.norm(d, ord=_ORD[norm]))
+    d = unit * (radius / float(np.linalg.norm(unit, ord=order)))
+    return _within_budget(d, delta, order).reshape(a.shape)
+
+
+def _direction(flat: np.ndarray, action_map: str, rows: int | None) -> np.ndarray:
+    """The flat action's direction to scale: "peak"'s bump, "stretch"'s ``atanh``, or itself."""
+    if action_map == "peak" and flat.size:
+        return peak_direction(flat, flat.size if rows is None else rows)
+    if action_map == "stretch":
+        return np.arctanh(np.clip(flat, -STRETCH_LIMIT, STRETCH_LIMIT))
+    return flat
+
+
+def _within_budget(d: np.ndarray, delta: float, order: float) -> np.ndarray:
+    """Shrink a rounding excess of ``||d|| > delta`` away (at most a few ulps)."""
+    for k in range(60):
+        got = float(np.linalg.norm(d, ord=order))
         if got <= delta:
             break
         d = d * (delta / got) * (1.0 - _EPS * 2.0**k)
-    return d.reshape(a.shape)
+    return d
 
 
 def flat_observation(

@@ -22,7 +22,7 @@ importable from here too).
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -36,7 +36,7 @@ from battery_adv_env.evaluation.engine import (
     check_deltas,
     check_jobs,
     check_seed,
-    paper_system,
+    check_system,
     resolve_attacks,
     row_seed,
     run_chunked,
@@ -176,23 +176,24 @@ def closed_loop_evaluate(
 ) -> pd.DataFrame:
     """Run receding-horizon episodes on every series, clean and under every attack and budget.
 
+    The arguments from ``system`` on, but ``keep_arrays``, mean what they mean for `evaluate`
+    (see its documentation), here per episode; ``attack_options`` also carry ``"setting":
+    "closed_loop"``.
+
     Args:
-        series: a `SeriesSet` or an array of shape ``(n, L)`` / ``(n, L, p)``:
-            the real demand of each episode.
-        attacks: attack names or `AttackSpec` objects (see `evaluate`); each
-            is built once per series and budget and attacks every window. An
-            attack with ``perturb_episode`` (the white-box "closed_loop_cost",
-            "closed_loop_max_u") is computed on the whole episode first and
-            then replayed through the env; its options ("closed_loop_steps",
-            "closed_loop_method", "closed_loop_restarts", "budget") come from
-            ``attack_options``, which also carry ``"setting": "closed_loop"``.
+        series: a `SeriesSet` or an array of shape ``(n, L)`` / ``(n, L, p)``: the real demand
+            of each episode.
+        attacks: attack names or `AttackSpec` objects (see `evaluate`); each is built once per
+            series and budget and attacks every window. An attack with ``perturb_episode`` (the
+            white-box "closed_loop_cost", "closed_loop_max_u") is computed on the whole episode
+            first and then replayed through the env; its options ("closed_loop_steps",
+            "closed_loop_method", "closed_loop_restarts", "budget") come from ``attack_options``.
         deltas: the per-window budgets.
-        controller: "mpc" (default), "lqr", "robust_mpc", a `Controller` (its
-            horizon is the window) or a policy with ``act(observation)``,
-            ``horizon``, ``system`` and the env's power limits ``u_min`` /
-            ``u_max`` (the RL controller of ``agents``).
-        controller_options: keyword arguments of the controller; for "mpc" its
-            ``u_min`` / ``u_max`` are also the env's power limits.
+        controller: "mpc" (default), "lqr", "robust_mpc", a `Controller` (its horizon is the
+            window) or a policy with ``act(observation)``, ``horizon``, ``system`` and the env's
+            power limits ``u_min`` / ``u_max`` (the RL controller of ``agents``).
+        controller_options: keyword arguments of the controller; for "mpc" its ``u_min`` /
+            ``u_max`` are also the env's power limits.
         horizon: the planning horizon / forecast window ``H`` (default ``L``).
         episode_length: steps per episode (default ``L``).
         system: the plant (default: the paper's).
@@ -205,12 +206,11 @@ def closed_loop_evaluate(
         dataset: the ``dataset`` column.
         n_jobs: joblib workers.
         client: a `dask.distributed.Client`.
-        chunk_size: series per task (see `evaluate`).
-        keep_arrays: add the ``forecast`` (the real demand, shape ``(L, p)``: every
-            window is attacked anew) and ``u`` (the applied actions) columns.
-        progress: show a tqdm bar on stderr (a string: the bar's label).
-        allow_import: let ``attacks`` hold ``"module:callable"`` names (False by
-            default: importing runs code; see `get_attack`).
+        chunk_size: series per task.
+        keep_arrays: add the ``forecast`` (the real demand, shape ``(L, p)``: every window is
+            attacked anew) and ``u`` (the applied actions) columns.
+        progress: a tqdm bar on stderr (a string: its label).
+        allow_import: let ``attacks`` hold ``"module:callable"`` names (False by default).
 
     Returns:
         A tidy DataFrame with the columns of `evaluate` and ``setting="closed_loop"``;
@@ -230,49 +230,59 @@ def closed_loop_evaluate(
     """
     from battery_adv_env.attacks.base import check_norm
 
-    system = paper_system() if system is None else system
-    if not isinstance(system, InputDrivenSystem):
-        raise TypeError(f"`system` must be an InputDrivenSystem, got {type(system).__name__}")
+    system = check_system(system)
     name, values, ids = as_series_values(series, system.p)
     dataset = dataset or name
-    L = values.shape[1]
-    H = L if horizon is None else check_positive_int(horizon, "horizon")
+    H = values.shape[1] if horizon is None else check_positive_int(horizon, "horizon")
     specs = resolve_attacks(attacks, allow_import=allow_import)
-    options = {
-        "method": method,
-        "steps": check_positive_int(steps, "steps"),
-        **dict(attack_options or {}),
-        "setting": "closed_loop",  # episode attacks (closed_loop_cost, ...) need it
-    }
+    options = _closed_loop_options(method, steps, attack_options)
     ctrl_spec, u_min, u_max = _victim(controller, system, H, controller_options)
-    seed = check_seed(seed)
-    n_jobs = check_jobs(n_jobs)
-    deltas = check_deltas(deltas)
-    norm = check_norm(norm)
+    seed, n_jobs = check_seed(seed), check_jobs(n_jobs)
+    deltas, norm = check_deltas(deltas), check_norm(norm)
     specs, skipped = check_available(
         specs,
         ctrl_spec,
         lambda ctrl: AttackContext(ctrl, ctrl.system, deltas[0], norm, seed, options),
     )
+    run = (ctrl_spec, specs, deltas, norm, options, seed, dataset)
+    limits = (episode_length, u_min, u_max, bool(keep_arrays))
+    make_task = _task_maker(values, ids, system, x0, run, limits)
+    jobs = {"keep_arrays": keep_arrays, "n_jobs": n_jobs, "client": client, "progress": progress}
+    n = values.shape[0]
+    return run_chunked(
+        _run_closed, make_task, n, chunk_size, specs, skipped, **jobs, desc="closed loop"
+    )
+
+
+def _closed_loop_options(
+    method: str, steps: Any, attack_options: Mapping[str, Any] | None
+) -> dict[str, Any]:
+    """The factories' `AttackContext.options`, ending in ``"setting": "closed_loop"``."""
+    return {
+        "method": method,
+        "steps": check_positive_int(steps, "steps"),
+        **dict(attack_options or {}),
+        "setting": "closed_loop",  # episode attacks (closed_loop_cost, ...) need it
+    }
+
+
+def _task_maker(
+    values: np.ndarray,
+    ids: Sequence[str],
+    system: InputDrivenSystem,
+    x0: Any,
+    run: tuple[Any, ...],
+    limits: tuple[Any, ...],
+) -> Callable[[Any], _ClosedTask]:
+    """The `_ClosedTask` of a chunk of ``values`` (``x0`` is checked as each task is made)."""
+    ctrl_spec, specs, deltas, norm, options, seed, dataset = run
 
     def make_task(idx: Any) -> _ClosedTask:
         chunk = (idx, values[idx], tuple(ids[i] for i in idx))
-        run = (ctrl_spec, specs, deltas, system.check_x0(x0), norm, options, seed, dataset)
-        return _ClosedTask(*chunk, *run, episode_length, u_min, u_max, bool(keep_arrays))
+        fields = (ctrl_spec, specs, deltas, system.check_x0(x0), norm, options, seed, dataset)
+        return _ClosedTask(*chunk, *fields, *limits)
 
-    return run_chunked(
-        _run_closed,
-        make_task,
-        values.shape[0],
-        chunk_size,
-        specs,
-        skipped,
-        keep_arrays=keep_arrays,
-        n_jobs=n_jobs,
-        client=client,
-        progress=progress,
-        desc="closed loop",
-    )
+    return make_task
 
 
 def _victim(

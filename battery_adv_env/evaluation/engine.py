@@ -50,6 +50,7 @@ __all__ = [
     "check_deltas",
     "check_jobs",
     "check_seed",
+    "check_system",
     "chunks",
     "controller_spec",
     "paper_system",
@@ -172,6 +173,18 @@ def paper_system() -> InputDrivenSystem:
         True
     """
     return InputDrivenSystem.paper()
+
+
+def check_system(system: Any) -> InputDrivenSystem:
+    """Return the plant of an evaluation: ``system``, or `paper_system` for None.
+
+    Raises:
+        TypeError: if ``system`` is neither None nor an `InputDrivenSystem`.
+    """
+    system = paper_system() if system is None else system
+    if not isinstance(system, InputDrivenSystem):
+        raise TypeError(f"`system` must be an InputDrivenSystem, got {type(system).__name__}")
+    return system
 
 
 def chunks(n: int, chunk_size: Any) -> list[np.ndarray]:

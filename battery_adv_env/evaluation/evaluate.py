@@ -46,6 +46,7 @@ from battery_adv_env.evaluation.engine import (
     check_deltas,
     check_jobs,
     check_seed,
+    check_system,
     paper_system,
     resolve_attacks,
     run_chunked,
@@ -117,21 +118,18 @@ def evaluate(
     """Attack every series at every budget and score the controller's plans on the real series.
 
     Args:
-        series: a `SeriesSet`, or an array of shape ``(n, T)`` / ``(n, T, p)``
-            (or a list of ``n`` arrays of shape ``(T,)`` / ``(T, p)``).
-        attacks: registered names (see `available_attacks`), ``"module:callable"``
-            names or `AttackSpec` objects; "original" rows are always added.
+        series: a `SeriesSet`, or an array of shape ``(n, T)`` / ``(n, T, p)`` (or a list of ``n``
+            arrays of shape ``(T,)`` / ``(T, p)``).
+        attacks: registered names (see `available_attacks`), ``"module:callable"`` names or
+            `AttackSpec` objects; "original" rows are always added.
         deltas: the budgets (>= 0).
-        controller: "lqr" (`LQRController`), "mpc" (`MPCController` with
-            ``controller_options``), "robust_mpc" (`RobustMPCController`; its
-            options must hold ``delta``) or a `Controller` of horizon ``T``;
-            or a list of such victims, each a name, a Controller or a
-            ``(name, options)`` pair: the frames of each are concatenated (the
-            ``controller`` column tells them apart: "robust_mpc(delta=2)" for a
-            robust MPC).
-        controller_options: keyword arguments of the controller, e.g.
-            ``{"u_min": 1.0, "u_max": 5.0}`` (with a list of victims: the
-            options of those given by name alone).
+        controller: "lqr" (`LQRController`), "mpc" (`MPCController` with ``controller_options``),
+            "robust_mpc" (`RobustMPCController`; its options must hold ``delta``) or a `Controller`
+            of horizon ``T``; or a list of such victims, each a name, a Controller or a ``(name,
+            options)`` pair: the frames of each are concatenated (the ``controller`` column tells
+            them apart: "robust_mpc(delta=2)" for a robust MPC).
+        controller_options: keyword arguments of the controller, e.g. ``{"u_min": 1.0, "u_max":
+            5.0}`` (with a list of victims: the options of those given by name alone).
         system: the plant (default: the paper's ``InputDrivenSystem.paper()``).
         x0: the initial state, shape ``(n,)`` (a float when ``n == 1``).
         norm: the budget's norm, "l2", "linf" or "l1".
@@ -145,34 +143,31 @@ def evaluate(
         dataset: the ``dataset`` column (default: the set's name, or "series").
         n_jobs: joblib workers (``-1``: all cores; None: joblib's active default).
         client: a `dask.distributed.Client`; the chunks then run on its cluster.
-        chunk_size: series per task (default `CHUNK_SIZE`). With a fixed chunk
-            size the frame is bit-identical for any ``n_jobs``, backend or cluster
-            (every draw is seeded per row; each chunk does the same arithmetic);
-            another size changes the numbers only by floating-point rounding
-            (BLAS blocks a batch of different width differently).
-        keep_arrays: add the object columns ``forecast`` (``S_hat``, shape
-            ``(T, p)``) and ``u`` (shape ``(T, m)``) to every row.
+        chunk_size: series per task (default `CHUNK_SIZE`). With a fixed chunk size the frame is
+            bit-identical for any ``n_jobs``, backend or cluster (every draw is seeded per row; each
+            chunk does the same arithmetic); another size changes the numbers only by floating-point
+            rounding (BLAS blocks a batch of different width differently).
+        keep_arrays: add the object columns ``forecast`` (``S_hat``, shape ``(T, p)``) and ``u``
+            (shape ``(T, m)``) to every row.
         progress: show a tqdm bar on stderr (a string: the bar's label).
-        allow_import: let ``attacks`` hold ``"module:callable"`` names, which
-            import that module (run its code). False by default so that names
-            taken from a user (a config file, a command line) never import code;
-            pass True for names you wrote yourself (see `get_attack`).
+        allow_import: let ``attacks`` hold ``"module:callable"`` names, which import that module
+            (run its code). False by default so that names taken from a user (a config file, a
+            command line) never import code; pass True for names you wrote yourself (see
+            `get_attack`).
 
     Returns:
-        A tidy DataFrame with the columns `COLUMNS` (plus ``forecast`` and
-        ``u`` with ``keep_arrays``), one row per series x attack x delta plus
-        one "original" row per series (``delta = 0``, ``norm = method = "-"``),
-        sorted by attack (as given), delta and series. ``bound`` is the LQR's
-        exact increase ``d' Psi d`` (``delta^2 lambda1`` for the l2 cost attack;
-        NaN for other controllers). ``attrs["skipped"]`` lists the attacks left
-        out for this victim (`AttackUnavailableError`), as dicts with the keys
-        "attack", "controller" and "reason".
+        A tidy DataFrame with the columns `COLUMNS` (plus ``forecast`` and ``u`` with
+        ``keep_arrays``), one row per series x attack x delta plus one "original" row per series
+        (``delta = 0``, ``norm = method = "-"``), sorted by attack (as given), delta and series.
+        ``bound`` is the LQR's exact increase ``d' Psi d`` (``delta^2 lambda1`` for the l2 cost
+        attack; NaN for other controllers). ``attrs["skipped"]`` lists the attacks left out for this
+        victim (`AttackUnavailableError`), as dicts with the keys "attack", "controller" and
+        "reason".
 
     Raises:
         TypeError: on a wrong type for an argument.
-        ValueError: on a wrong shape, an unknown attack, controller or norm,
-            a negative budget or seed, ``n_jobs`` 0 or below -1, or a
-            "module:callable" attack without ``allow_import``.
+        ValueError: on a wrong shape, an unknown attack, controller or norm, a negative budget or
+            seed, ``n_jobs`` 0 or below -1, or a "module:callable" attack without ``allow_import``.
 
     Example:
         >>> import numpy as np
@@ -191,22 +186,41 @@ def evaluate(
     if isinstance(controller, (list, tuple)):  # several victims: every argument but the victim
         kwargs = {k: v for k, v in locals().items() if k not in ("controller", "check_norm")}
         return _evaluate_victims(controller, **kwargs)
-    system = paper_system() if system is None else system
-    if not isinstance(system, InputDrivenSystem):
-        raise TypeError(f"`system` must be an InputDrivenSystem, got {type(system).__name__}")
+    system = check_system(system)
     name, values, ids = as_series_values(series, system.p)
+    dataset = _check_dataset(dataset, name)
+    x0, norm, deltas = system.check_x0(x0), check_norm(norm), check_deltas(deltas)
+    specs = resolve_attacks(attacks, allow_import=allow_import)
+    seed, n_jobs = check_seed(seed), check_jobs(n_jobs)
+    options = _attack_options(method, steps, step_size, restarts, smooth, attack_options)
+    ctrl_spec = controller_spec(controller, system, values.shape[1], controller_options)
+    specs, skipped = check_available(
+        specs, ctrl_spec, lambda ctrl: AttackContext(ctrl, system, deltas[0], norm, seed, options)
+    )
+    shared = (ctrl_spec, specs, deltas, x0, norm, options, seed, dataset, bool(keep_arrays))
+    jobs = {"keep_arrays": keep_arrays, "n_jobs": n_jobs, "client": client, "progress": progress}
+    return _run_open_loop(values, ids, specs, shared, chunk_size, skipped, jobs)
+
+
+def _check_dataset(dataset: Any, name: str) -> str:
+    """The ``dataset`` column: ``dataset`` (a string or None), else the series' ``name``."""
     if dataset is not None and not isinstance(dataset, str):
         raise TypeError(f"`dataset` must be a string or None, got {dataset!r}")
-    dataset = dataset or name
-    x0 = system.check_x0(x0)
-    norm = check_norm(norm)
-    deltas = check_deltas(deltas)
-    specs = resolve_attacks(attacks, allow_import=allow_import)
-    seed = check_seed(seed)
-    n_jobs = check_jobs(n_jobs)
+    return dataset or name
+
+
+def _attack_options(
+    method: Any,
+    steps: Any,
+    step_size: float | None,
+    restarts: int,
+    smooth: float | None,
+    attack_options: Mapping[str, Any] | None,
+) -> dict[str, Any]:
+    """The factories' `AttackContext.options`: the gradient settings, then ``attack_options``."""
     if method not in ("fgsm", "pgd", "adam"):
         raise ValueError(f"`method` must be 'fgsm', 'pgd' or 'adam', got {method!r}")
-    options = {
+    return {
         "method": method,
         "steps": check_positive_int(steps, "steps"),
         "step_size": step_size,
@@ -214,28 +228,25 @@ def evaluate(
         "smooth": smooth,
         **dict(attack_options or {}),
     }
-    ctrl_spec = controller_spec(controller, system, values.shape[1], controller_options)
-    specs, skipped = check_available(
-        specs, ctrl_spec, lambda ctrl: AttackContext(ctrl, system, deltas[0], norm, seed, options)
-    )
 
-    shared = (ctrl_spec, specs, deltas, x0, norm, options, seed, dataset, bool(keep_arrays))
+
+def _run_open_loop(
+    values: Any,
+    ids: Sequence[str],
+    specs: Sequence[AttackSpec],
+    shared: tuple[Any, ...],
+    chunk_size: int | None,
+    skipped: list[dict[str, str]],
+    jobs: Mapping[str, Any],
+) -> pd.DataFrame:
+    """Run the `OpenLoopTask` of every chunk of ``values`` (``shared``: their common fields)."""
 
     def make_task(idx: Any) -> OpenLoopTask:
         return OpenLoopTask(idx, values[idx], tuple(ids[i] for i in idx), *shared)
 
+    n = values.shape[0]
     return run_chunked(
-        run_open_loop_task,
-        make_task,
-        values.shape[0],
-        chunk_size,
-        specs,
-        skipped,
-        keep_arrays=keep_arrays,
-        n_jobs=n_jobs,
-        client=client,
-        progress=progress,
-        desc="evaluate",
+        run_open_loop_task, make_task, n, chunk_size, specs, skipped, **jobs, desc="evaluate"
     )
 
 

@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.control import MPCController
 from battery_adv_env.control.qp import factor_cache as fc
-from tests.control.test_mpc import constrained_instances
+from tests.control.mpc_reference import constrained_instances
 
 T, N, M = 6, 1, 1
 

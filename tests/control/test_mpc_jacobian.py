@@ -7,7 +7,7 @@ from hypothesis import HealthCheck, assume, given, settings
 
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.control import MPCController
-from tests.control.test_mpc import constrained_instances
+from tests.control.mpc_reference import constrained_instances
 from tests.strategies import systems
 
 

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.control import MPCController
-from tests.control.test_mpc import constrained_instances, cvxpy_mpc, rel_close
+from tests.control.mpc_reference import constrained_instances, cvxpy_mpc, rel_close
 
 PAPER = InputDrivenSystem.paper()
 
