@@ -45,11 +45,12 @@ def format_solver_table(rows: list[dict]) -> str:
     load = ", ".join(f"{v:.2f}" for v in measured) if measured else "?"
     threads = os.environ.get("OPENBLAS_NUM_THREADS", "unset")
     calls = max((r.get("planned", 0) for r in rows), default=0)
+    loops = max((r.get("loops", 0) for r in rows), default=0)
     lines = [
         f"OPENBLAS_NUM_THREADS={threads}; {os.cpu_count()} CPUs, load average {load}; medians of "
         f"{calls} interleaved calls on distinct forecasts (hot loop: mean per plan over "
-        f"{10 * calls} forecasts, median of 3 loops); (ratio) = library / ours, above 1: ours "
-        "is faster",
+        f"{10 * calls} forecasts, median of {loops} loops); (ratio) = library / ours, above 1: "
+        "ours is faster",
         "",
         "| problem | ours (ms) | " + " | ".join(keys) + " | fastest / ours | max abs(u - ours) |",
         "|---|---:|" + "---:|" * len(keys) + "---:|---:|",

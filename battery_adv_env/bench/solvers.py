@@ -43,6 +43,7 @@ from battery_adv_env.bench.solver_table import format_solver_table
 
 __all__ = [
     "HORIZONS",
+    "HOT_LOOPS",
     "LIBRARIES",
     "Library",
     "bench_solvers",
@@ -53,6 +54,8 @@ __all__ = [
 
 HORIZONS = (24, 50, 120, 240, 480, 1000, 2000)
 DIMENSIONS = (1, 4, 16)
+#: Interleaved loops of the hot-loop row (their median is reported; more loops, less noise).
+HOT_LOOPS = 9
 #: ``T`` of the dimension sweep, and of the hot-loop and jacobian rows (if in `HORIZONS`).
 DIM_HORIZON = HOT_HORIZON = 120
 #: Seconds of calls per library and row after which it stops (its median covers fewer calls).
@@ -149,8 +152,8 @@ def _make_all(inst: SolverInstance, libraries: tuple[Library, ...]) -> dict[Libr
     return out
 
 
-def _hot_loop(inst: SolverInstance, lib: Library, count: int, rounds: int = 3) -> dict:
-    """Per-plan time of ours and ``lib`` over loops of ``count`` distinct forecasts."""
+def _hot_loop(inst: SolverInstance, lib: Library, count: int, rounds: int = HOT_LOOPS) -> dict:
+    """Per-plan time of ours and ``lib``: the medians of ``rounds`` loops of ``count`` forecasts."""
     forecasts = inst.forecasts(count, offset=1)
     ours, theirs = _ours(inst), lib.make(inst)
     per_plan: dict[str, list[float]] = {"ours": [], "lib": []}
@@ -167,7 +170,8 @@ def _hot_loop(inst: SolverInstance, lib: Library, count: int, rounds: int = 3) -
     ours_ms, ms = float(np.median(per_plan["ours"])), float(np.median(per_plan["lib"]))
     name = f"hot loop {inst.name}, {count} forecasts, per plan"
     status = "ok" if dev <= CHECK_TOL else "FAIL"
-    return _row(name, ours_ms, lib, status, reference_ms=ms, max_abs_diff=dev, kind="hot")
+    row = _row(name, ours_ms, lib, status, reference_ms=ms, max_abs_diff=dev, kind="hot")
+    return {**row, "loops": rounds}
 
 
 def reduced_kkt_jacobian(qp: CondensedQP, u: np.ndarray, active: np.ndarray) -> np.ndarray:

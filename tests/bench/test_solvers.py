@@ -129,6 +129,9 @@ def test_the_table_has_a_row_per_horizon_dimension_hot_loop_and_jacobian(small_r
     assert all(r["reference_ms"] > 0 and r["ours_ms"] > 0 for r in small_rows)
     assert "FAIL" not in table
     assert "not installed" not in table
+    hot = [r for r in small_rows if r["kind"] == "hot"]
+    assert hot and {r["loops"] for r in hot} == {solvers.HOT_LOOPS}
+    assert f"median of {solvers.HOT_LOOPS} loops)" in lines[0]  # the header says what was run
 
 
 def test_the_table_prints_the_load_recorded_by_the_run_not_the_load_now(small_rows, monkeypatch):
