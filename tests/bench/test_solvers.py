@@ -130,7 +130,8 @@ def test_the_table_has_a_row_per_horizon_dimension_hot_loop_and_jacobian(small_r
     assert "FAIL" not in table
     assert "not installed" not in table
     hot = [r for r in small_rows if r["kind"] == "hot"]
-    assert hot and {r["loops"] for r in hot} == {solvers.HOT_LOOPS}
+    assert len(hot) == 1
+    assert hot[0]["loops"] == solvers.HOT_LOOPS
     assert f"median of {solvers.HOT_LOOPS} loops)" in lines[0]  # the header says what was run
 
 
