@@ -26,7 +26,7 @@ from agents.policies import POLICY_PATH, SQUASHED_POLICY_PATH
 from agents.training import check_algo, learn_and_save, prepare_run
 from battery_adv_env._validation import check_positive_int
 
-__all__ = ["TrainResult", "default_hyperparams", "train_adversary"]
+__all__ = ["TrainResult", "build_model", "default_hyperparams", "train_adversary"]
 
 
 def default_hyperparams(
@@ -122,8 +122,12 @@ class TrainResult:
     metrics: dict[str, Any] = field(default_factory=dict)
 
 
-def _build_model(algo: str, env: Any, base: Any, seed: int, out: Path, hyperparams: Any) -> Any:
-    """The SB3 model of ``algo`` on ``env`` (``base`` its `AdversaryEnv`) with the overrides."""
+def build_model(algo: str, env: Any, base: Any, seed: int, out: Path, hyperparams: Any) -> Any:
+    """The SB3 model of ``algo`` on ``env`` (``base`` its `AdversaryEnv`) with the overrides.
+
+    The defaults are `default_hyperparams` of ``base``'s mode and action map;
+    ``hyperparams`` overrides them; TensorBoard logs go to ``out / "tb"``.
+    """
     from agents._extras import algo_class
 
     params = default_hyperparams(algo, base.mode, base.action_map)
@@ -265,7 +269,7 @@ def train_adversary(
     make.update(target=target, mode=mode, action_map=action_map)
     eval_env, train_env = _eval_env(env_id, make, seed), _train_env(env_id, make, seed, out, n_envs)
     base = eval_env.unwrapped  # the same settings as the training envs, held-out windows
-    model = _build_model(algo, train_env, base, seed, out, hyperparams)
+    model = build_model(algo, train_env, base, seed, out, hyperparams)
     evals = dict(eval_freq=eval_freq, n_eval_episodes=n_eval_episodes, progress=progress)
     train_seconds, model_path = _learn(model, eval_env, timesteps, out, algo, evals)
     metrics = evaluate_model(model, eval_env.unwrapped, episodes=final_episodes, seed=seed + 2)

@@ -132,6 +132,8 @@ def _cmd_train_adversary(args: argparse.Namespace) -> int:
         )
         sys.stdout.write(report["markdown"])
         return 0
+    if args.trainer == "teacher":
+        return _teacher_run(args)
     result = train_adversary(
         args.env,
         algo=args.algo,
@@ -149,6 +151,24 @@ def _cmd_train_adversary(args: argparse.Namespace) -> int:
     )
     sys.stdout.write(json.dumps({"model": str(result.model_path), **result.metrics}, indent=2))
     sys.stdout.write(f"\nwrote {result.out} (model.zip, model.json, tb/, learning_curve.png)\n")
+    return 0
+
+
+def _teacher_run(args: argparse.Namespace) -> int:
+    """``train-adversary --trainer teacher``: `train_teacher_adversary` on ``--env``."""
+    from agents.teacher_training import train_teacher_adversary
+
+    given = {k: getattr(args, k) for k in ("delta", "norm", "victim", "target", "mode")}
+    result = train_teacher_adversary(
+        args.env,
+        out=args.out,
+        seed=args.seed,
+        data_path=args.data,
+        env_kwargs={k: v for k, v in given.items() if v is not None},
+        progress=not args.no_progress,
+    )
+    sys.stdout.write(json.dumps({"model": str(result.model_path), **result.metrics}, indent=2))
+    sys.stdout.write(f"\nwrote {result.out} (model.zip, model.json, teacher.json)\n")
     return 0
 
 
@@ -227,6 +247,12 @@ def _add_adversary_parser(subparsers: Any) -> None:
     adv.add_argument("--mode", choices=("one_shot", "sequential"), default=None)
     adv.add_argument("--out", default="runs/adversary", help="run directory")
     adv.add_argument("--data", default=None, help="PJM data directory (default $BATTERY_ADV_DATA)")
+    adv.add_argument(
+        "--trainer",
+        choices=("sb3", "teacher"),
+        default="sb3",
+        help="sb3: --algo on the env; teacher: the black-box teacher + cloning (sequential ids)",
+    )
     adv.add_argument(
         "--report",
         action="store_true",

@@ -83,8 +83,11 @@ class ReportSetting:
         dataset: "arima" or "pjm" (the held-out series of the comparison).
         baselines: attacks of the evaluation registry compared with "learned".
         metric: the column compared ("cost_increase" or "max_u").
-        hyperparams: overrides of `agents.adversary.default_hyperparams`.
+        hyperparams: overrides of `agents.adversary.default_hyperparams` (trainer
+            "teacher": keyword arguments of `train_teacher_adversary`).
         n_envs: training envs (one process each).
+        trainer: "sb3" (`agents.adversary.train_adversary` with ``algo``) or "teacher"
+            (`agents.teacher_training.train_teacher_adversary`; ``timesteps`` unused).
     """
 
     name: str
@@ -96,6 +99,7 @@ class ReportSetting:
     metric: str
     hyperparams: Mapping[str, Any] = field(default_factory=dict)
     n_envs: int = 1
+    trainer: str = "sb3"
 
 
 def compare_attacks(

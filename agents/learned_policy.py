@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.budget_feature import budget_entry
 from agents.metadata import adversary_metadata, build_victim, check_metadata, read_metadata
 from battery_adv_env.attacks.base import Attack, AttackResult
 from battery_adv_env.envs.adversary import flat_observation, perturbation_from_action
@@ -31,7 +32,9 @@ class LearnedAttack(Attack):
     (the env's action map) at this attack's budget: ``||S_hat - S|| <= delta``
     always holds, whatever the policy outputs. With the scale-free "sphere"
     map a policy can be used at any budget (its direction, rescaled); it was
-    trained for ``metadata["delta"]``.
+    trained for ``metadata["delta"]``. A model whose metadata has "budget_ref"
+    (`agents.teacher_training`) also reads ``log(delta / budget_ref)`` as a
+    last observation entry (`agents.budget_feature.BudgetFeature`).
 
     Loading a model file unpickles it, which runs code from the file: give
     only paths to models you trained or otherwise trust.
@@ -165,6 +168,8 @@ class LearnedAttack(Attack):
         )
         if obs.shape[0] != meta["n"] + meta["window"] * meta["p"] + 1:
             raise ValueError(f"`x0` must have shape ({meta['n']},), got shape {np.shape(x0)}")
+        if meta.get("budget_ref") is not None:  # a model that reads its budget (BudgetFeature)
+            obs = np.append(obs, budget_entry(self.delta, float(meta["budget_ref"])))
         act, _ = self.model.predict(obs, deterministic=self.deterministic)
         act = np.asarray(act, dtype=float).reshape(-1)
         want = meta["rows"] * meta["p"]

@@ -92,6 +92,31 @@ REPORT_SETTINGS: dict[str, ReportSetting] = {
         ("closed_loop_cost",),
         "closed_loop_cost",
     ),
+    # the same ids, distilled from the black-box teacher (agents.teacher_training, ~2 min)
+    "pjm-seq-teacher": ReportSetting(
+        "pjm-seq-teacher",
+        "BatteryAdv/AdversaryPJM-Sequential-v0",
+        {},
+        0,
+        "pjm",
+        ("closed_loop_cost",),
+        "closed_loop_cost",
+        trainer="teacher",
+    ),
+    # ARIMA's push-down basin rests on one paper series: twice the search episodes and 1.5x the
+    # labels make the basin choice hold over seeds (δ = 3: 0.864-1.047 over 5 seeds at the
+    # defaults, 1.004-1.013 over 3 with these; still ~2 minutes)
+    "arima-seq-teacher": ReportSetting(
+        "arima-seq-teacher",
+        "BatteryAdv/AdversaryARIMA-Sequential-v0",
+        {},
+        0,
+        "arima",
+        ("closed_loop_cost",),
+        "closed_loop_cost",
+        {"cem_episodes": 40, "label_windows": 300},
+        trainer="teacher",
+    ),
 }
 
 
@@ -109,7 +134,8 @@ def adversary_report(
     """Train every setting of `REPORT_SETTINGS` and write the README table and curves.
 
     For each setting: `train_adversary` into ``out/<name>`` (its learning
-    curve is ``out/<name>/learning_curve.png``), then `compare_attacks` on the
+    curve is ``out/<name>/learning_curve.png``; the "teacher" settings:
+    `agents.teacher_training.train_teacher_adversary`, no curve), then `compare_attacks` on the
     held-out series (`compare_sequential` on the paper's series for the
     sequential settings, one row per budget). Writes
     ``out/adversary_report.md`` and ``.json``.
@@ -141,19 +167,8 @@ def adversary_report(
     rows, curves = [], {}
     for name in names:
         setting = REPORT_SETTINGS[name]
-        result = train_adversary(
-            setting.env_id,
-            algo=algo,
-            timesteps=timesteps or setting.timesteps,
-            out=out / name,
-            seed=seed,
-            data_path=data_path,
-            threads=threads,
-            n_envs=setting.n_envs,
-            hyperparams=setting.hyperparams,
-            progress=progress,
-            **setting.overrides,
-        )
+        run = dict(out=out / name, seed=seed, data_path=data_path, progress=progress)
+        result = _train(setting, algo, timesteps, threads, run)
         if setting.metric == "closed_loop_cost":
             found = compare_sequential(result.model_path, setting, data_path=data_path)
         else:
@@ -161,10 +176,12 @@ def adversary_report(
         for row in found:
             row.update(
                 train_seconds=result.metrics["train_seconds"],
-                timesteps=result.metrics["timesteps"],
+                timesteps=result.metrics.get("timesteps", 0),
+                trainer=setting.trainer,
             )
         rows += found
-        curves[name] = result.curve_path
+        if getattr(result, "curve_path", None) is not None:
+            curves[name] = result.curve_path
     markdown = render_report(rows, curves, relative_to=out)
     (out / "adversary_report.md").write_text(markdown, encoding="utf-8")
     (out / "adversary_report.json").write_text(
@@ -174,6 +191,29 @@ def adversary_report(
     return {"rows": rows, "markdown": markdown, "files": {**files, **curves}}
 
 
+def _train(
+    setting: ReportSetting, algo: str, timesteps: int | None, threads: int, run: dict[str, Any]
+) -> Any:
+    """Train ``setting`` (``run``: out, seed, data_path, progress); the training's result."""
+    if setting.trainer == "teacher":
+        from agents.teacher_training import train_teacher_adversary
+
+        options = dict(setting.hyperparams)  # the teacher's settings
+        return train_teacher_adversary(
+            setting.env_id, env_kwargs=dict(setting.overrides), **options, **run
+        )
+    return train_adversary(
+        setting.env_id,
+        algo=algo,
+        timesteps=timesteps or setting.timesteps,
+        threads=threads,
+        n_envs=setting.n_envs,
+        hyperparams=setting.hyperparams,
+        **run,
+        **setting.overrides,
+    )
+
+
 def render_report(
     rows: Sequence[Mapping[str, Any]], curves: Mapping[str, Path], *, relative_to: Path
 ) -> str:
@@ -181,7 +221,7 @@ def render_report(
 
     Args:
         rows: the rows of `compare_attacks` or `compare_sequential` with
-            "train_seconds" and "timesteps".
+            "train_seconds", "timesteps" and "trainer" ("teacher": no PPO steps).
         curves: the learning-curve PNG of each setting.
         relative_to: the directory the links are relative to.
 
@@ -195,6 +235,8 @@ def render_report(
     ]
     for r in rows:
         minutes = f"{r['train_seconds'] / 60:.1f} min, {r['timesteps'] // 1000}k steps"
+        if r.get("trainer") == "teacher":
+            minutes = f"{r['train_seconds'] / 60:.1f} min, teacher search + cloning"
         if "share" in r:
             share = "-" if r["share"] is None else f"{100 * r['share']:.1f} % of the white-box's"
             lines.append(

@@ -284,3 +284,12 @@ def test_negative_seeds_raise_naming_seed(tmp_path):
             call()
     with pytest.raises(TypeError, match=r"`seed` must be an integer, got 1.5"):
         train_adversary(timesteps=8, out=tmp_path, seed=1.5)
+
+
+def test_the_teacher_trainer_refuses_a_one_shot_id_in_one_line(capsys, tmp_path):
+    argv = ["train-adversary", "--trainer", "teacher", "--out", str(tmp_path), "--no-progress"]
+    assert _run([*argv, "--env", "BatteryAdv/AdversaryARIMA-OneShot-v0"]) == 2
+    line = _one_line(capsys)
+    assert "the teacher needs a sequential adversary env" in line
+    assert _run(["train-adversary", "--trainer", "pgd"]) == 2
+    assert "--trainer" in _one_line(capsys)

@@ -7,6 +7,7 @@ from agents.adversary import train_adversary
 from agents.evaluation import compare_sequential
 from agents.learned_policy import LearnedAttack
 from agents.report import REPORT_SETTINGS, render_report
+from agents.teacher_training import train_teacher_adversary
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.bench.attacks import closed_loop_goal
 from battery_adv_env.control import MPCController
@@ -66,6 +67,33 @@ def test_compare_sequential_matches_a_direct_closed_loop_run(tiny_model, monkeyp
     )
     assert "arima-seq-cost: realised cost vs re-planning MPC" in text
     assert text.count("of the white-box's") == len(rows)
+
+
+def test_a_teacher_model_reads_each_budget_in_the_sequential_comparison(tmp_path, monkeypatch):
+    res = train_teacher_adversary("BatteryAdv/AdversaryARIMA-Sequential-v0", out=tmp_path,
+                                  cem_episodes=2, population=2, iterations=1, label_windows=2,
+                                  budgets_per_window=1, epochs=2, progress=False)  # fmt: skip
+    series = _two_series("arima")
+    monkeypatch.setattr(protocol, "paper_series", _two_series)
+    rows = compare_sequential(res.model_path, REPORT_SETTINGS["arima-seq-teacher"],
+                              closed_loop_steps=1)  # fmt: skip
+    spec = protocol.paper_protocol().datasets["arima"]
+    ctrl = MPCController(InputDrivenSystem.paper(), series.values.shape[1], u_min=spec.u_min,
+                         u_max=spec.u_max)  # fmt: skip
+    box = {"u_min": spec.u_min, "u_max": spec.u_max}
+    for row in rows:
+        attack = LearnedAttack(str(res.model_path), delta=row["delta"])
+        pct = []
+        for S in series.values:
+            attack.reset()
+            J0 = run_episode(S, ctrl, **box)["cost"]
+            pct.append(100 * (run_episode(S, ctrl, attack=attack, **box)["cost"] / J0 - 1))
+        assert row["learned_pct"] == pytest.approx(np.mean(pct), rel=1e-9, abs=1e-9)
+    text = render_report(
+        [dict(r, train_seconds=90.0, timesteps=0, trainer="teacher") for r in rows], {},
+        relative_to=tmp_path,
+    )  # fmt: skip
+    assert text.count("1.5 min, teacher search + cloning") == len(rows)
 
 
 def test_closed_loop_goal_refuses_an_unknown_attack_label():

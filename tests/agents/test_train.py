@@ -129,6 +129,11 @@ def test_defaults_and_bad_arguments():
         "arima-mpc-max_u",
         "pjm-seq-cost",
         "arima-seq-cost",
+        "pjm-seq-teacher",
+        "arima-seq-teacher",
+    }
+    assert {REPORT_SETTINGS[n].trainer for n in ("pjm-seq-teacher", "arima-seq-teacher")} == {
+        "teacher"
     }
     for name in ("pjm-seq-cost", "arima-seq-cost"):  # the sequential ids at their defaults
         seq_setting = REPORT_SETTINGS[name]

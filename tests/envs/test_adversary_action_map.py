@@ -41,10 +41,11 @@ def test_the_budget_is_never_exceeded_and_the_sphere_map_uses_all_of_it(a, delta
         return
     expected = delta if action_map == "sphere" else delta * np.abs(a).max()
     assert size == pytest.approx(expected, rel=1e-12)
-    # the direction is the action's: d is a positive multiple of a
+    # the direction is the action's: d is a positive multiple of a (compared scaled, so that
+    # a tiny action, 1e-308, does not overflow the ratio)
     k = int(np.argmax(np.abs(a)))
-    np.testing.assert_allclose(d, a * (d[k] / a[k]), rtol=1e-12, atol=1e-300)
-    assert d[k] / a[k] > 0
+    a_unit, d_unit = a / abs(a[k]), d / abs(d[k])
+    np.testing.assert_allclose(d_unit, a_unit, rtol=1e-12, atol=1e-300)
 
 
 @pytest.mark.parametrize("T", [50, 120])
