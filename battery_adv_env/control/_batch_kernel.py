@@ -25,13 +25,13 @@ __all__ = ["solve_serial"]
 
 
 @njit(cache=True, error_model="numpy")
-def _solve_one(i, prob, X0, S, out_i, out_f, U, X, LAM, ZUL, ZUU, ZXL, ZXU, G):
+def _solve_one(i, prob, X0, S, out_i, out_f, U, X, LAM, ZUL, ZUU, ZXL, ZXU, G, n, m):
     (A, B, C, Q2, R2, ulo, uhi, xlo, xhi, E, kind, idx, sgn, h, esg, fixed, ufixv, trace,
      opts) = prob  # fmt: skip
     res = solve_mpc(
         A, B, C, Q2, R2, ulo, uhi, xlo, xhi, E, X0[i], S[i], kind, idx, sgn, h, esg, fixed,
         ufixv, 1e-10, 60, True, trace, opts,
-    )  # fmt: skip
+     n, m)  # fmt: skip
     out_i[i, 0] = res[0]
     out_i[i, 1] = res[1]
     out_i[i, 2] = 1 if res[12] else 0
@@ -50,11 +50,11 @@ def _solve_one(i, prob, X0, S, out_i, out_f, U, X, LAM, ZUL, ZUU, ZXL, ZXU, G):
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def solve_serial(prob, X0, S, out_i, out_f, U, X, LAM, ZUL, ZUU, ZXL, ZXU, G):
+def solve_serial(prob, X0, S, out_i, out_f, U, X, LAM, ZUL, ZUU, ZXL, ZXU, G, n, m):
     """Solve the N problems one after the other, without the GIL (see the module docstring).
 
     Threads may run it on disjoint slices of one batch: the kernel allocates its
     own workspaces and only reads the shared ``prob``.
     """
     for i in range(X0.shape[0]):
-        _solve_one(i, prob, X0, S, out_i, out_f, U, X, LAM, ZUL, ZUU, ZXL, ZXU, G)
+        _solve_one(i, prob, X0, S, out_i, out_f, U, X, LAM, ZUL, ZUU, ZXL, ZXU, G, n, m)

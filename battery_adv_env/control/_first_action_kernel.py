@@ -34,9 +34,8 @@ def _matmul(X, Y):
 
 
 @njit(cache=True, error_model="numpy")
-def _masked_gain(H, B, fixed_t):
+def _masked_gain(H, B, fixed_t, n, m):
     """Return ``-H^+ B'`` (shape ``(m, n)``): the inverse on the free entries, zero elsewhere."""
-    m = H.shape[0]
     Hm = np.empty((m, m))
     for i in range(m):
         for j in range(m):
@@ -53,13 +52,12 @@ def _masked_gain(H, B, fixed_t):
 
 
 @njit(cache=True, error_model="numpy")
-def first_action_rows(A, B, C, Q2, R2, fixed):
+def first_action_rows(A, B, C, Q2, R2, fixed, n, m):
     """Return ``(ok, d u_0 / d x_0 (m, n), d u_0 / d S (m, T p))`` with ``fixed`` inputs held.
 
     ``ok`` is False when the Riccati factorisation meets a non-positive pivot.
     """
-    T, m = fixed.shape
-    n = A.shape[0]
+    T = fixed.shape[0]
     p = C.shape[1]
     P = np.empty((T + 1, n, n))
     Huu = np.empty((T, m, m))
@@ -69,15 +67,15 @@ def first_action_rows(A, B, C, Q2, R2, fixed):
     state = np.zeros((m, n))
     rows = np.zeros((m, T * p))
     if not riccati_factor(A, B, Q2, R2, np.zeros((T + 1, n)), np.zeros((T, m)), fixed, P, Huu,
-                          Lc, Kg, Acl):  # fmt: skip
+                          Lc, Kg, Acl, n, m):  # fmt: skip
         return False, state, rows
     state[:, :] = Kg[0]
-    G = _masked_gain(Huu[0], B, fixed[0])
+    G = _masked_gain(Huu[0], B, fixed[0], n, m)
     for s in range(T):
         if s > 0:
             AclT = np.ascontiguousarray(Acl[s].T)
             left = _matmul(np.ascontiguousarray(Kg[s].T), R2) + _matmul(_matmul(AclT, P[s + 1]), B)
-            F = AclT + _matmul(left, _masked_gain(Huu[s], B, fixed[s]))
+            F = AclT + _matmul(left, _masked_gain(Huu[s], B, fixed[s], n, m))
             G = _matmul(G, F)
         block = _matmul(_matmul(G, P[s + 1]), C)
         for i in range(m):

@@ -26,11 +26,11 @@ import scipy.linalg
 from numba import njit
 
 from battery_adv_env.control.plan_active_set import ActiveSet
-from battery_adv_env.control.qp import chol, riccati_factor, riccati_solve
-from battery_adv_env.control.qp.dense import chol_solve
+from battery_adv_env.control.qp import ldl, riccati_factor, riccati_solve
+from battery_adv_env.control.qp.dense import ldl_solve
 from battery_adv_env.system import InputDrivenSystem
 
-__all__ = ["active_set_jacobian", "dense_jacobian"]
+__all__ = ["active_set_jacobian", "active_set_jacobian_1", "dense_jacobian"]
 
 
 @njit(cache=True, error_model="numpy")
@@ -39,8 +39,18 @@ def active_set_jacobian(A, B, C, Q2, R2, ucode, gsign, energy_row, row_idx):
 
     ``ok`` is False when a factorisation fails (linearly dependent active rows).
     """
-    T, m = ucode.shape
-    n = A.shape[0]
+    return _jacobian(A, B, C, Q2, R2, ucode, gsign, energy_row, row_idx, A.shape[0], B.shape[1])
+
+
+@njit(cache=True, error_model="numpy")
+def active_set_jacobian_1(A, B, C, Q2, R2, ucode, gsign, energy_row, row_idx):
+    """`active_set_jacobian` compiled for ``n = m = 1`` (see `battery_adv_env.control.qp.dims`)."""
+    return _jacobian(A, B, C, Q2, R2, ucode, gsign, energy_row, row_idx, 1, 1)
+
+
+@njit(cache=True, error_model="numpy")
+def _jacobian(A, B, C, Q2, R2, ucode, gsign, energy_row, row_idx, n, m):
+    T = ucode.shape[0]
     p = C.shape[1]
     J = np.zeros((T * m, T * p))
     fixed = ucode != 0
@@ -51,7 +61,7 @@ def active_set_jacobian(A, B, C, Q2, R2, ucode, gsign, energy_row, row_idx):
     Acl = np.empty((T, n, n))
     wx = np.zeros((T + 1, n))
     wu = np.zeros((T, m))
-    if not riccati_factor(A, B, Q2, R2, wx, wu, fixed, P, Huu, Lc, Kg, Acl):
+    if not riccati_factor(A, B, Q2, R2, wx, wu, fixed, P, Huu, Lc, Kg, Acl, n, m):
         return False, J
     has_E = False
     if energy_row:
@@ -59,28 +69,27 @@ def active_set_jacobian(A, B, C, Q2, R2, ucode, gsign, energy_row, row_idx):
             for i in range(m):
                 if not fixed[t, i]:
                     has_E = True
-    Uj, Xj = _row_responses(A, B, R2, wu, fixed, gsign, has_E, row_idx, P, Huu, Lc, Kg, Acl)
-    Sc = _coupling_matrix(has_E, row_idx, fixed, gsign, Uj, Xj)
+    Uj, Xj = _row_responses(A, B, R2, wu, fixed, gsign, has_E, row_idx, P, Huu, Lc, Kg, Acl, n, m)
+    Sc = _coupling_matrix(has_E, row_idx, fixed, gsign, Uj, Xj, n, m)
     nrow = Sc.shape[0]
-    if nrow > 0 and not chol(Sc, nrow):
+    if nrow > 0 and not ldl(Sc, nrow):
         return False, J
     Jx = np.zeros(((T + 1) * n, T * p)) if row_idx.shape[0] > 0 else np.zeros((0, T * p))
-    _batched(A, B, C, R2, fixed, P, Lc, Kg, Acl, J, Jx)
+    _batched(A, B, C, R2, fixed, P, Lc, Kg, Acl, J, Jx, n, m)
     if nrow > 0:
-        _add_row_corrections(J, Jx, Sc, Uj, has_E, row_idx, fixed, gsign)
+        _add_row_corrections(J, Jx, Sc, Uj, has_E, row_idx, fixed, gsign, n, m)
     return True, J
 
 
 @njit(cache=True, error_model="numpy")
-def _row_responses(A, B, R2, wu, fixed, gsign, has_E, row_idx, P, Huu, Lc, Kg, Acl):
+def _row_responses(A, B, R2, wu, fixed, gsign, has_E, row_idx, P, Huu, Lc, Kg, Acl, n, m):
     """``(Uj, Xj)``: the responses of the LQ problem to each coupling row's multiplier.
 
     Row 0 is the energy row when ``has_E`` (its input gradient is ``gsign`` on the
     free entries); the others put a unit on the stacked state ``row_idx[r]``.
     Shapes ``(nrow, T, m)`` and ``(nrow, T + 1, n)``.
     """
-    T, m = fixed.shape
-    n = A.shape[0]
+    T = fixed.shape[0]
     off = 1 if has_E else 0
     nrow = row_idx.shape[0] + off
     zu = np.zeros((T, m))
@@ -103,21 +112,21 @@ def _row_responses(A, B, R2, wu, fixed, gsign, has_E, row_idx, P, Huu, Lc, Kg, A
             qu[:, :] = 0.0
             qxf[row_idx[r - off]] = 1.0
         riccati_solve(A, B, R2, wu, fixed, zu, P, Huu, Lc, Kg, Acl, qx, qu, ze, z0, pv, kv,
-                      Xj[r], Uj[r], Lj[r])  # fmt: skip
+                      Xj[r], Uj[r], Lj[r], n, m)  # fmt: skip
         if not (has_E and r == 0):
             qxf[row_idx[r - off]] = 0.0
     return Uj, Xj
 
 
 @njit(cache=True, error_model="numpy")
-def _coupling_matrix(has_E, row_idx, fixed, gsign, Uj, Xj):
+def _coupling_matrix(has_E, row_idx, fixed, gsign, Uj, Xj, n, m):
     """The (symmetrised) Schur complement of the coupling rows, ``-D`` applied to the responses."""
     off = 1 if has_E else 0
     nrow = Uj.shape[0]
     Sc = np.empty((nrow, nrow))
     for r in range(nrow):
         for q in range(nrow):
-            Sc[r, q] = -_row_dot(r, has_E, row_idx, off, fixed, gsign, Uj[q], Xj[q])
+            Sc[r, q] = -_row_dot(r, has_E, row_idx, off, fixed, gsign, Uj[q], Xj[q], n, m)
     for r in range(nrow):
         for q in range(r):
             avg = 0.5 * (Sc[r, q] + Sc[q, r])
@@ -127,9 +136,9 @@ def _coupling_matrix(has_E, row_idx, fixed, gsign, Uj, Xj):
 
 
 @njit(cache=True, error_model="numpy")
-def _add_row_corrections(J, Jx, Sc, Uj, has_E, row_idx, fixed, gsign):
-    """``J += U dnu`` with ``Sc dnu = D J``, all columns at once (``Sc`` factorised by `chol`)."""
-    T, m = fixed.shape
+def _add_row_corrections(J, Jx, Sc, Uj, has_E, row_idx, fixed, gsign, n, m):
+    """``J += U dnu`` with ``Sc dnu = D J``, all columns at once (``Sc`` factorised by `ldl`)."""
+    T = fixed.shape[0]
     off = 1 if has_E else 0
     nrow = Sc.shape[0]
     Tp = J.shape[1]
@@ -148,7 +157,7 @@ def _add_row_corrections(J, Jx, Sc, Uj, has_E, row_idx, fixed, gsign):
     for cc in range(Tp):
         for r in range(nrow):
             vec[r] = DJ[r, cc]
-        chol_solve(Sc, vec, nrow)
+        ldl_solve(Sc, vec, nrow)
         for r in range(nrow):
             DJ[r, cc] = vec[r]
     for t in range(T):
@@ -165,7 +174,7 @@ def _axpy(Y, iy, a, X, ix, c0, c1):
 
 
 @njit(cache=True, error_model="numpy")
-def _batched(A, B, C, R2, fixed, P, Lc, Kg, Acl, J, Jx):
+def _batched(A, B, C, R2, fixed, P, Lc, Kg, Acl, J, Jx, n, m):
     """Fill ``J`` with ``d u / d S`` of the LQ problem with inputs ``fixed`` held at zero.
 
     ``Jx``, if it has rows, gets ``d x / d S`` for the ``(T+1) n`` stacked states.
@@ -175,15 +184,14 @@ def _batched(A, B, C, R2, fixed, P, Lc, Kg, Acl, J, Jx):
     Riccati back-substitution (only columns at or after the stage are nonzero),
     then forward through the closed loop.
     """
-    kmat = _batched_backward(A, B, C, R2, fixed, P, Lc, Kg, Acl)
-    _batched_forward(A, B, C, Kg, kmat, J, Jx)
+    kmat = _batched_backward(A, B, C, R2, fixed, P, Lc, Kg, Acl, n, m)
+    _batched_forward(A, B, C, Kg, kmat, J, Jx, n, m)
 
 
 @njit(cache=True, error_model="numpy")
-def _batched_backward(A, B, C, R2, fixed, P, Lc, Kg, Acl):
+def _batched_backward(A, B, C, R2, fixed, P, Lc, Kg, Acl, n, m):
     """The feedforward terms ``k_t`` of every right-hand side, shape ``(T m, T p)``."""
-    T, m = fixed.shape
-    n = A.shape[0]
+    T = fixed.shape[0]
     p = C.shape[1]
     Tp = T * p
     pn = np.zeros((n, Tp))
@@ -213,7 +221,7 @@ def _batched_backward(A, B, C, R2, fixed, P, Lc, Kg, Acl):
         for j in range(m):
             for i in range(m):
                 col[i] = 1.0 if i == j else 0.0
-            chol_solve(Lc[t], col, m)
+            ldl_solve(Lc[t], col, m)
             for i in range(m):
                 Hinv[i, j] = 0.0 if (fixed[t, i] or fixed[t, j]) else col[i]
         for i in range(m):
@@ -259,10 +267,9 @@ def _batched_backward(A, B, C, R2, fixed, P, Lc, Kg, Acl):
 
 
 @njit(cache=True, error_model="numpy")
-def _batched_forward(A, B, C, Kg, kmat, J, Jx):
+def _batched_forward(A, B, C, Kg, kmat, J, Jx, n, m):
     """The forward pass (``x_0 = 0``, ``u_t = K_t x_t + k_t``, the dynamics) into ``J``, ``Jx``."""
     T = Kg.shape[0]
-    n, m = B.shape
     p = C.shape[1]
     Tp = T * p
     X = np.zeros((n, Tp))
@@ -293,11 +300,11 @@ def _batched_forward(A, B, C, Kg, kmat, J, Jx):
 
 
 @njit(cache=True, error_model="numpy")
-def _row_dot(r, has_E, row_idx, off, fixed, gsign, u, x):
+def _row_dot(r, has_E, row_idx, off, fixed, gsign, u, x, n, m):
     """``D_r v`` for coupling row ``r`` (the energy row first, then state rows)."""
     if has_E and r == 0:
         acc = 0.0
-        T, m = u.shape
+        T = u.shape[0]
         for t in range(T):
             for i in range(m):
                 if not fixed[t, i]:

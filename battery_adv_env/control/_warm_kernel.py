@@ -25,7 +25,7 @@ __all__ = ["warm_solve"]
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def warm_solve(A, B, C, Q2, R2, ulo, uhi, xlo, xhi, X0, S, ucodes, tol, rounds, U, ok):
+def warm_solve(A, B, C, Q2, R2, ulo, uhi, xlo, xhi, X0, S, ucodes, tol, rounds, U, ok, n, m):
     """Solve problem ``k`` from the active set ``ucodes[k]``; set ``ok[k]`` and ``U[k]``.
 
     Each round solves on the current active set; a free input outside the box
@@ -39,8 +39,7 @@ def warm_solve(A, B, C, Q2, R2, ulo, uhi, xlo, xhi, X0, S, ucodes, tol, rounds, 
     2 at ``uhi``, 4 fixed); ``U`` ``(N, T, m)`` and ``ok`` ``(N,)`` bool are filled.
     """
     N = X0.shape[0]
-    T, m = ulo.shape
-    n = A.shape[0]
+    T = ulo.shape[0]
     p = C.shape[1]
     gsign = np.zeros((T, m))
     no_rows = np.zeros(0, dtype=np.int64)
@@ -59,13 +58,13 @@ def warm_solve(A, B, C, Q2, R2, ulo, uhi, xlo, xhi, X0, S, ucodes, tol, rounds, 
         # exact sign tests (tolerances 0), and the KKT residual decides (not stationarity)
         res = active_set_rounds(A, B, Q2, R2, c, X0[k], ulo, uhi, np.inf, False, no_rows, no_rows,
                                 no_vals, no_vals, epi, ucodes[k], gsign, no_act, False, 0.0, 0.0,
-                                rounds + 1, np.inf)  # fmt: skip
+                                rounds + 1, np.inf, n, m)  # fmt: skip
         ok[k] = False
         if res[0]:
             kkt = kkt_measure(
                 A, B, Q2, R2, c, X0[k], ulo, uhi, xlo, xhi, np.inf, res[1], res[3], res[4],
                 res[5], res[6], res[7], 0.0, res[9], x,
-            )  # fmt: skip
+             n, m)  # fmt: skip
             if kkt <= tol:
                 ok[k] = True
                 U[k] = res[1]

@@ -207,10 +207,11 @@ def run_chunks(N: int, run: Any) -> None:
 
 def _run_kernel(prob: tuple, X0: np.ndarray, S: np.ndarray, a: dict[str, np.ndarray]) -> None:
     """Run `solve_serial` on the batch, split over `THREADS` threads when large."""
+    dims = (prob[0].shape[0], prob[1].shape[1])  # n, m of A and B
     names = ("i", "f", "u", "x", "lam", "zul", "zuu", "zxl", "zxu", "g")
 
     def run(sl: slice) -> None:
-        solve_serial(prob, X0[sl], S[sl], *(a[k][sl] for k in names))
+        solve_serial(prob, X0[sl], S[sl], *(a[k][sl] for k in names), *dims)
 
     run_chunks(X0.shape[0], run)
 

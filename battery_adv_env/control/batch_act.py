@@ -72,7 +72,7 @@ def _replan(ctrl: Any, X0: np.ndarray, S: np.ndarray) -> np.ndarray:
                 ctrl._xlo, ctrl._xhi)  # fmt: skip
         # one thread: ~11 us a problem, less than handing half the batch to another thread
         # costs on a busy machine (measured: 1.66 ms serial vs 1.95 ms split, N = 64, H = 50)
-        warm_solve(*head, X0, S, codes, qp.KKT_OPTIMAL, WARM_ROUNDS, U, ok)
+        warm_solve(*head, X0, S, codes, qp.KKT_OPTIMAL, WARM_ROUNDS, U, ok, ctrl.system.n, m)
         todo = np.flatnonzero(~ok)
     if todo.size:
         arrays, plans = solve_batch(ctrl, X0[todo], S[todo])

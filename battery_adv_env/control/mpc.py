@@ -23,7 +23,11 @@ import numpy as np
 
 from battery_adv_env.control import qp
 from battery_adv_env.control._bounds import make_bounds
-from battery_adv_env.control._sensitivity import active_set_jacobian, dense_jacobian
+from battery_adv_env.control._sensitivity import (
+    active_set_jacobian,
+    active_set_jacobian_1,
+    dense_jacobian,
+)
 from battery_adv_env.control.base import Controller, Plan
 from battery_adv_env.control.batch import PlanBatch, plan_batch
 from battery_adv_env.control.batch_act import act_batch
@@ -45,7 +49,7 @@ def warm_up() -> float:
 
     Returns the seconds taken.
 
-    The first call in a fresh environment compiles for about a minute (more on a
+    The first call in a fresh environment compiles for several minutes (more on a
     loaded machine); later processes load the cache in well under a second. Call
     it before timing or testing.
 
@@ -287,10 +291,11 @@ class MPCController(MPCFallbacks, Controller):
     def _run_kernel(self, x0: np.ndarray, S: np.ndarray, max_iter: int = 60, trace=None) -> tuple:
         if trace is None:
             trace = self._trace
-        return qp.solve_mpc(
+        n, m = self.system.n, self.system.m
+        return qp.kernels_for(n, m).solve_mpc(
             self._A, self._B, self._C, self._Q2, self._R2, self._ulo, self._uhi, self._xlo,
             self._xhi, self._E, x0, S, self._kind, self._idx, self._sgn, self._h, self._esg,
-            self._fixed, self._ufixv, 1e-10, max_iter, True, trace, self._opts,
+            self._fixed, self._ufixv, 1e-10, max_iter, True, trace, self._opts, n, m,
         )  # fmt: skip
 
     def _plan_fast(self, x0: np.ndarray, S: np.ndarray) -> Plan:
@@ -383,7 +388,9 @@ class MPCController(MPCFallbacks, Controller):
 
     def _jacobian_of(self, plan: Plan) -> np.ndarray:
         active = identify_active_set(plan, self.bounds, self.system)
-        ok, jac = active_set_jacobian(
+        n, m = self.system.n, self.system.m
+        kernel = active_set_jacobian_1 if (n, m) == (1, 1) else active_set_jacobian
+        ok, jac = kernel(
             self._A, self._B, self._C, self._Q2, self._R2, active.ucode, active.gsign,
             active.energy_row, active.row_idx,
         )  # fmt: skip

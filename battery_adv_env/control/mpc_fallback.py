@@ -46,7 +46,7 @@ class MPCFallbacks:
             self._A, self._B, self._Q2, self._R2, c, x0, self._ulo, self._uhi, self._xlo,
             self._xhi, self._E, u, np.vstack([pad, mult["costate"]]), mult["u_lower"],
             mult["u_upper"], np.vstack([pad, mult["x_lower"]]), np.vstack([pad, mult["x_upper"]]),
-            float(mult["energy"]), mult["energy_subgradient"], x,
+            float(mult["energy"]), mult["energy_subgradient"], x, n, self.system.m,
         )  # fmt: skip
         status = "optimal" if sol.status == "optimal" and kkt <= REFERENCE_KKT_TOL else "inaccurate"
         info = {
@@ -63,7 +63,9 @@ class MPCFallbacks:
         b = self.bounds
         u = np.clip(u, b.u_lo, b.u_hi)
         x = self.system.rollout(x0, u, S)
-        obj, viol = qp.objective_violation(self._Q2, self._R2, self._xlo, self._xhi, self._E, u, x)
+        obj, viol = qp.objective_violation(
+            self._Q2, self._R2, self._xlo, self._xhi, self._E, u, x, self.system.n, self.system.m
+        )
         info = {
             "solver": solver,
             "iterations": 0,
@@ -95,6 +97,7 @@ class MPCFallbacks:
             self._A, self._B, self._C, self._Q2, self._R2, self._ulo, self._uhi, self._xlo,
             self._xhi, np.inf, x0, S, self._no_rows, self._no_rows, self._sgn[:0], self._h[:0],
             self._esg, self._fixed, self._ufixv, 1e-10, 0, False, self._trace, self._opts,
+            self.system.n, m,
         )  # fmt: skip
         u = out[2] if np.all(np.isfinite(out[2])) else np.zeros((T, m))
         plan = self._finish_fallback(

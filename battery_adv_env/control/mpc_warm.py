@@ -36,7 +36,7 @@ WARM_ROUNDS = 12
 _F64 = np.dtype(np.float64)
 
 #: Version of `WarmStart`'s array layout; a controller unpickled with another rebuilds it.
-WARM_LAYOUT = 3
+WARM_LAYOUT = 4
 
 
 def multipliers_of(lam, zul, zuu, zxl, zxu, nuE, g) -> dict[str, Any]:
@@ -132,6 +132,8 @@ class WarmStart:
         T, m = kernel_args[5].shape
         n, p = kernel_args[2].shape
         self._dims = (T, n, m)
+        self._nm = (n, m)
+        self._scalar = (n, m) == (1, 1)  # entry points of `qp.dims` (dispatchers are not kept)
         self._size = qp.result_size(T, n, m)
         self._shape = (T, p)
         self._flat = (T,) if p == 1 else (T, p)  # a 1-D forecast is accepted when p == 1
@@ -168,8 +170,9 @@ class WarmStart:
             return None
         buf = np.empty(self._size)
         S = forecast if forecast.ndim == 2 else forecast.reshape(self._shape)
-        code, rounds, nuE, kkt, obj, viol = qp.warm_solve(
-            self._fdata, self._idata, x0v, S, *self._state, WARM_ROUNDS, buf
+        solve = qp.warm_solve_1 if self._scalar else qp.warm_solve
+        code, rounds, nuE, kkt, obj, viol = solve(
+            self._fdata, self._idata, x0v, S, *self._state, WARM_ROUNDS, buf, *self._nm
         )
         if code == qp.CODE_BAD_INPUT:
             return None  # refused before the rounds: the full checks decide, the state is kept
@@ -188,7 +191,7 @@ class WarmStart:
         """Store the active set of a cold solve's optimal result ``out`` (of ``solve_mpc``)."""
         (_, _, u, x, lam, zul, zuu, zxl, zxu, nuE, *_rest) = out
         state_i, state_f, _cache = self._state
-        qp.record_active_set(
-            self._fdata, self._idata, u, x, lam, zul, zuu, zxl, zxu, nuE, state_i, state_f
-        )
+        record = qp.kernels_for(*self._nm).record_active_set
+        record(self._fdata, self._idata, u, x, lam, zul, zuu, zxl, zxu, nuE, state_i, state_f,
+               *self._nm)  # fmt: skip
         self._valid = True

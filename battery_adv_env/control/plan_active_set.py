@@ -60,15 +60,14 @@ def identify_active_set(plan: Plan, bounds: Bounds, system: InputDrivenSystem) -
             float(mult["energy"]), mult["energy_subgradient"], True,
         )  # fmt: skip
     ucode, gsign, energy_row, rows = _identify(
-        plan.u, plan.x, bounds.u_lo, bounds.u_hi, E, system.Q, system.R, *args, ACTIVE_TOL
+        plan.u, plan.x, bounds.u_lo, bounds.u_hi, E, system.Q, system.R, *args, ACTIVE_TOL, n, m
     )
     return ActiveSet(ucode, gsign, energy_row, rows)
 
 
 @njit(cache=True, error_model="numpy")
-def _identify(u, x, lo, hi, E, Q, R, zul, zuu, zxl, zxu, lam, nuE, g, has_mult, tol_rel):
-    T, m = u.shape
-    n = x.shape[1]
+def _identify(u, x, lo, hi, E, Q, R, zul, zuu, zxl, zxu, lam, nuE, g, has_mult, tol_rel, n, m):
+    T = u.shape[0]
     xs = 1.0
     for t in range(T):
         for i in range(m):

@@ -153,7 +153,7 @@ def mpc_first_action(
         ok, state, rows = first_action_rows(
             np.array(system.A, dtype=float), np.array(system.B, dtype=float),
             np.array(system.C, dtype=float), np.ascontiguousarray(2.0 * system.Q),
-            np.ascontiguousarray(2.0 * system.R), active.ucode != 0,
+            np.ascontiguousarray(2.0 * system.R), active.ucode != 0, system.n, system.m,
         )  # fmt: skip
         if ok:
             return FirstActionJacobians(np.array(plan.u[0], dtype=float), state, rows, plan.status)

@@ -6,13 +6,14 @@ The problem (sparse, stage-wise form; ``J`` as in Eq. 2, so the Hessians are ``2
     s.t. x_{t+1} = A x_t + B u_t + c_t,   x_0 given,   c_t = C S_t
          u_lo <= u_t <= u_hi,   x_lo <= x_t <= x_hi (t = 1..T),   sum_t ||u_t||_1 <= E
 
-One code path for every dimension, one concept per module:
+One code path for every dimension, one concept per module. Every kernel takes
+the dimensions ``n, m`` as its last two arguments; `~.dims` has the entry points
+compiled with ``n = m = 1`` as constants, which `kernels_for` picks:
 
 - `~battery_adv_env.control.qp.riccati`: the LQ problem by a Riccati recursion in
-  ``O(T (n + m)^3)``, with hand-made small Cholesky loops (`~.dense`) and
-  Joseph-form updates (accurate when barrier weights reach 1e12); a scalar
-  recursion for ``n = m = 1``. Input entries whose box is degenerate
-  (``u_lo == u_hi``) are fixed exactly.
+  ``O(T (n + m)^3)``, with hand-made small LDL' loops (`~.dense`) and
+  Joseph-form updates (accurate when barrier weights reach 1e12). Input entries
+  whose box is degenerate (``u_lo == u_hi``) are fixed exactly.
 - `~battery_adv_env.control.qp.ipm`: a Mehrotra predictor-corrector primal-dual
   interior point method (`solve_mpc`). All inequalities are one flat list of
   "simple" rows ``g_j = sgn_j v_j - h_j <= 0`` on one input or state entry (plus,
@@ -43,7 +44,14 @@ re-entrant. Multiplier conventions are those of
 `battery_adv_env.control.reference`.
 """
 
-from battery_adv_env.control.qp.dense import chol, chol_solve
+from battery_adv_env.control.qp.dense import ldl, ldl_solve
+from battery_adv_env.control.qp.dims import (
+    Kernels,
+    kernels_for,
+    record_active_set_1,
+    solve_mpc_1,
+    warm_solve_1,
+)
 from battery_adv_env.control.qp.ipm import solve_mpc
 from battery_adv_env.control.qp.kkt import certificate, kkt_measure, objective_violation
 from battery_adv_env.control.qp.polish import polish_solve
@@ -77,20 +85,25 @@ __all__ = [
     "KIND_U",
     "KIND_X",
     "KKT_OPTIMAL",
+    "Kernels",
     "certificate",
-    "chol",
-    "chol_solve",
     "default_options",
+    "kernels_for",
     "kkt_measure",
+    "ldl",
+    "ldl_solve",
     "new_state",
     "objective_violation",
     "pack_problem",
     "polish_solve",
     "record_active_set",
+    "record_active_set_1",
     "result_size",
     "result_views",
     "riccati_factor",
     "riccati_solve",
     "solve_mpc",
+    "solve_mpc_1",
     "warm_solve",
+    "warm_solve_1",
 ]

@@ -59,10 +59,11 @@ def _state_rows(kind, idx, sgn, h, xact):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _update_inputs(B, R2, ulo, uhi, ucode, gsign, e_act, pu, plam, zul, zuu, nuE, tol_p, tol_d):
+def _update_inputs(
+    B, R2, ulo, uhi, ucode, gsign, e_act, pu, plam, zul, zuu, nuE, tol_p, tol_d, n, m
+):
     """Correct the input codes; return ``(changed, ||u||_1)``."""
-    T, m = pu.shape
-    n = B.shape[0]
+    T = pu.shape[0]
     changed = False
     l1 = 0.0
     for t in range(T):
@@ -103,14 +104,14 @@ def _update_inputs(B, R2, ulo, uhi, ucode, gsign, e_act, pu, plam, zul, zuu, nuE
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _update_energy(E, epi, ucode, gsign, e_act, pu, l1, nuE, tol_p, tol_d, inputs_changed):
+def _update_energy(E, epi, ucode, gsign, e_act, pu, l1, nuE, tol_p, tol_d, inputs_changed, n, m):
     """Switch the energy row on or off; return ``(e_act, changed, hopeless)``.
 
     A binding row exceeded in ``||u||_1`` means free entries crossed zero; if the
     input codes changed (such entries are fixed now) the next round decides,
     else the guess is wrong.
     """
-    T, m = pu.shape
+    T = pu.shape[0]
     if e_act and l1 > E + tol_p:
         return e_act, False, not inputs_changed
     if not e_act and l1 > E + tol_p:
@@ -152,7 +153,7 @@ def _update_states(kind, idx, sgn, h, xact, px, zxl, zxu, tol_p, tol_d):
 @njit(cache=True, error_model="numpy")
 def active_set_rounds(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn, h, epi,
                       ucode, gsign, xact, e_act, tol_p, tol_d, max_rounds,
-                      stat_tol):  # fmt: skip
+                      stat_tol, n, m):  # fmt: skip
     """Solve on the active set and correct it, at most ``max_rounds`` times.
 
     ``tol_p`` and ``tol_d`` are the tolerances of the primal and dual sign tests.
@@ -161,15 +162,14 @@ def active_set_rounds(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn, h
     primal-dual feasible point was reached (its input stationarity within
     ``stat_tol``).
     """
-    n, m = B.shape
     _fac, _coup, work = polish_workspace(0, n, m, 0)
     return active_set_rounds_on(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn, h, epi,
                                 ucode, gsign, xact, e_act, tol_p, tol_d, max_rounds, stat_tol,
-                                empty_slots(n, m), work, False)  # fmt: skip
+                                empty_slots(n, m), work, False, n, m)  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _polish_cached(A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, e_act, rows, slots, work):
+def _polish_cached(A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, e_act, rows, slots, work, n, m):
     """`polish_on` on the kept factorisation of this active set, or on a new one it keeps."""
     keys, facK, coupK = slots
     s = find_slot(keys, ucode, gsign, e_act)
@@ -179,7 +179,7 @@ def _polish_cached(A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, e_act, rows, 
     fac, coup = slot_views(facK, coupK, s)
     row_idx, row_sgn, row_h = rows
     res = polish_on(A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, e_act, row_idx, row_sgn,
-                    row_h, fac, coup, work, factored)  # fmt: skip
+                    row_h, fac, coup, work, factored, n, m)  # fmt: skip
     if res[0] and not factored:
         store_key(keys, s, ucode, gsign, e_act)
     return res
@@ -188,7 +188,7 @@ def _polish_cached(A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, e_act, rows, 
 @njit(cache=True, error_model="numpy")
 def active_set_rounds_on(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn, h, epi,
                          ucode, gsign, xact, e_act, tol_p, tol_d, max_rounds, stat_tol,
-                         slots, work, use_cache):  # fmt: skip
+                         slots, work, use_cache, n, m):  # fmt: skip
     """`active_set_rounds` that keeps factorisations across calls.
 
     With ``use_cache``, rounds without active state rows solve on the
@@ -208,21 +208,21 @@ def active_set_rounds_on(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn
             rows = _state_rows(kind, idx, sgn, h, xact)
         if use_cache and rows[0].shape[0] == 0:
             res = _polish_cached(A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, e_act, rows,
-                                 slots, work)  # fmt: skip
+                                 slots, work, n, m)  # fmt: skip
         else:
             row_idx, row_sgn, row_h = rows
             res = polish_solve(
-                A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, e_act, row_idx, row_sgn, row_h
+                A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, e_act, row_idx, row_sgn, row_h, n, m
             )
         ok, pu, px, plam, zul, zuu, zxl, zxu, nuE, g = res
         if not ok:
             return (False, pu, px, plam, zul, zuu, zxl, zxu, nuE, g, rnd + 1, e_act)
         changed, l1 = _update_inputs(
-            B, R2, ulo, uhi, ucode, gsign, e_act, pu, plam, zul, zuu, nuE, tol_p, tol_d
+            B, R2, ulo, uhi, ucode, gsign, e_act, pu, plam, zul, zuu, nuE, tol_p, tol_d, n, m
         )
         if has_E:
             e_act, switched, hopeless = _update_energy(
-                E, epi, ucode, gsign, e_act, pu, l1, nuE, tol_p, tol_d, changed
+                E, epi, ucode, gsign, e_act, pu, l1, nuE, tol_p, tol_d, changed, n, m
             )
             if hopeless:
                 return (False, pu, px, plam, zul, zuu, zxl, zxu, nuE, g, rnd + 1, e_act)
@@ -232,20 +232,20 @@ def active_set_rounds_on(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn
         if not changed:  # a caller passing stat_tol = inf runs the full KKT test itself
             ok = stat_tol == np.inf
             if not ok:
-                ok = input_stationarity(B, R2, pu, plam, zul, zuu, nuE, g) <= stat_tol
+                ok = input_stationarity(B, R2, pu, plam, zul, zuu, nuE, g, n, m) <= stat_tol
             return (ok, pu, px, plam, zul, zuu, zxl, zxu, nuE, g, rnd + 1, e_act)
     return (False, pu, px, plam, zul, zuu, zxl, zxu, nuE, g, max_rounds, e_act)
 
 
 @njit(cache=True, error_model="numpy")
 def polish_from_iterate(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn, h,
-                        esg, epi, fixed, u, s, z, sE, zE, gs, xs, max_rounds):  # fmt: skip
+                        esg, epi, fixed, u, s, z, sE, zE, gs, xs, max_rounds, n, m):  # fmt: skip
     """Guess the active set from an interior point iterate, then run `active_set_rounds`.
 
     A row is taken as active where ``z_j / s_j`` is large against the scales
     ``gs / xs``. Returns the result of `active_set_rounds`.
     """
-    T, m = u.shape
+    T = u.shape[0]
     nc = kind.shape[0]
     ucode = np.zeros((T, m), dtype=np.int64)
     gsign = np.zeros((T, m))
@@ -283,4 +283,4 @@ def polish_from_iterate(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn,
                 gsign[t, i] = esg[t, i]
     return active_set_rounds(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn, h, epi,
                              ucode, gsign, xact, e_act, 1e-9 * xs, 1e-9 * gs, max_rounds,
-                             1e-9 * gs)  # fmt: skip
+                             1e-9 * gs, n, m)  # fmt: skip

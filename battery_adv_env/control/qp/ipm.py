@@ -103,30 +103,31 @@ def _workspace(T, n, m, nc):
 
 
 @njit(cache=True, error_model="numpy")
-def _unconstrained(A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, fixed, ufixv, fac, it, lin, zero):
+def _unconstrained(
+    A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, fixed, ufixv, fac, it, lin, zero, n, m
+):
     """No inequality at all: one Riccati solve is the exact answer."""
     P, Huu, Lc, Kg, Acl, pv, kv = fac
     u, x, _tau, lam, _s, _z = it
     _qx, _qu, _qtau, wx, wu, _a, _b = lin
     _zT, zero_qx, zero_u, _zn = zero
-    T, m = u.shape
-    n = A.shape[0]
-    if not riccati_factor(A, B, Q2, R2, wx, wu, fixed, P, Huu, Lc, Kg, Acl):
+    T = u.shape[0]
+    if not riccati_factor(A, B, Q2, R2, wx, wu, fixed, P, Huu, Lc, Kg, Acl, n, m):
         return failed_result(T, n, m, x0)
     riccati_solve(A, B, R2, wu, fixed, ufixv, P, Huu, Lc, Kg, Acl, zero_qx, zero_u, c, x0, pv, kv,
-                  x, u, lam)  # fmt: skip
+                  x, u, lam, n, m)  # fmt: skip
     zul = np.zeros((T, m))
     zuu = np.zeros((T, m))
     zx = np.zeros((T + 1, n))
     g = np.zeros((T, m))
-    fixed_multipliers(B, R2, fixed, u, lam, 0.0, g, zul, zuu)
+    fixed_multipliers(B, R2, fixed, u, lam, 0.0, g, zul, zuu, n, m)
     return finish(A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, u, lam, zul, zuu, zx, zx, 0.0, g, 0,
-                  True, 0.0)  # fmt: skip
+                  True, 0.0, n, m)  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy")
 def _start(A, B, Q2, R2, c, x0, E, has_E, kind, idx, sgn, h, esg, epi, fixed, ufixv, opts,
-           fac, it, res, dirs, lin, zero, ev):  # fmt: skip
+           fac, it, res, dirs, lin, zero, ev, n, m):  # fmt: skip
     """The LQ with unit weights on every row (CVXOPT style), then a perfectly centred start.
 
     ``s_j = max(slack_j, theta)``, ``z_j = mu0 / s_j``. Returns False if the
@@ -138,16 +139,15 @@ def _start(A, B, Q2, R2, c, x0, E, has_E, kind, idx, sgn, h, esg, epi, fixed, uf
     _du, _dx, _dlam, _dtau, du1, dx1, dlam1 = dirs
     qx, qu, qtau, wx, wu, a, b = lin
     zero_nT, zero_qx, zero_u, zero_n = zero
-    T, m = u.shape
-    n = A.shape[0]
+    T = u.shape[0]
     nc = kind.shape[0]
     barrier_weights(kind, idx, sgn, s, z, wx, wu, a, b, epi, T, m, True)
-    if not riccati_factor(A, B, Q2, R2, wx, wu, fixed, P, Huu, Lc, Kg, Acl):
+    if not riccati_factor(A, B, Q2, R2, wx, wu, fixed, P, Huu, Lc, Kg, Acl, n, m):
         return False
     if has_E:
         ev[3] = energy_direction(A, B, R2, fixed, P, Huu, Lc, Kg, Acl, pv, kv, esg, epi, a, b, wu,
                                  ev[2], zero_qx, zero_nT, zero_n, zero_u, qu, du1, dx1,
-                                 dlam1)  # fmt: skip
+                                 dlam1, n, m)  # fmt: skip
     for j in range(nc):
         rp[j] = -h[j]
     rpE = -E if has_E else 0.0
@@ -156,7 +156,7 @@ def _start(A, B, Q2, R2, c, x0, E, has_E, kind, idx, sgn, h, esg, epi, fixed, uf
         kind, idx, sgn, s, z, rp, rc, ev[0], ev[1], ev[2], rpE, 0.0, has_E, esg, epi, a, b, wu,
         ru, rtau, rx, c, x0, du1, ev[3],
         qx, qu, qtau, u, x, lam, tau, dx1, dlam1,
-    )  # fmt: skip
+     n, m)  # fmt: skip
     xs0 = 1.0
     for j in range(nc):
         xs0 = max(xs0, abs(h[j]))
@@ -182,7 +182,7 @@ def _start(A, B, Q2, R2, c, x0, E, has_E, kind, idx, sgn, h, esg, epi, fixed, uf
         s[j] = max(h[j] - gather(kind, idx, sgn, j, uf, xf, tf), theta)
         z[j] = mu0 / s[j]
     if has_E:
-        ev[0] = max(E - energy_lhs(u, tau, esg, epi), theta)
+        ev[0] = max(E - energy_lhs(u, tau, esg, epi, n, m), theta)
         ev[1] = mu0 / ev[0]
     c_fill(lam, 0.0)
     return True
@@ -190,16 +190,15 @@ def _start(A, B, Q2, R2, c, x0, E, has_E, kind, idx, sgn, h, esg, epi, fixed, uf
 
 @njit(cache=True, error_model="numpy")
 def _measure(A, B, Q2, R2, c, xlo, xhi, E, has_E, kind, idx, sgn, h, esg, epi, fixed, xs_data,
-             it, res, ev):  # fmt: skip
+             it, res, ev, n, m):  # fmt: skip
     """Residuals of the iterate: ``(mu, pres, dres, gap, xs, gs, rpE)`` (relative to the scales)."""
     u, x, tau, lam, s, z = it
     ru, rtau, rx, rdyn, rp, _rc = res
-    T, m = u.shape
-    n = A.shape[0]
+    T = u.shape[0]
     nc = kind.shape[0]
     mu = residuals(A, B, Q2, R2, c, kind, idx, sgn, h, esg, epi, E, has_E,
-                   u, x, tau, lam, s, z, ev[0], ev[1], ru, rtau, rx, rdyn, rp)  # fmt: skip
-    rpE = energy_lhs(u, tau, esg, epi) - E + ev[0] if has_E else 0.0
+                   u, x, tau, lam, s, z, ev[0], ev[1], ru, rtau, rx, rdyn, rp, n, m)  # fmt: skip
+    rpE = energy_lhs(u, tau, esg, epi, n, m) - E + ev[0] if has_E else 0.0
     gs = max(1.0, ev[1]) if has_E else 1.0
     xs = xs_data
     pres = abs(rpE)
@@ -220,7 +219,7 @@ def _measure(A, B, Q2, R2, c, xlo, xhi, E, has_E, kind, idx, sgn, h, esg, epi, f
     for j in range(nc):
         gs = max(gs, z[j])
         pres = max(pres, abs(rp[j]))
-    Jv, _v = objective_violation(Q2, R2, xlo, xhi, E, u, x)
+    Jv, _v = objective_violation(Q2, R2, xlo, xhi, E, u, x, n, m)
     ncT = nc + (1 if has_E else 0)
     gap = mu * ncT / max(1.0, abs(Jv))
     return mu, pres / xs, dres / gs, gap, xs, gs, rpE
@@ -228,7 +227,7 @@ def _measure(A, B, Q2, R2, c, xlo, xhi, E, has_E, kind, idx, sgn, h, esg, epi, f
 
 @njit(cache=True, error_model="numpy")
 def _direction(A, B, R2, fixed, kind, idx, sgn, esg, epi, has_E, fac, it, res, dirs, lin, zero,
-               ev, rpE, rcE, ds, dz):  # fmt: skip
+               ev, rpE, rcE, ds, dz, n, m):  # fmt: skip
     """One Newton direction for the complementarity target in ``rc`` / ``rcE``: ``(dsE, dzE)``."""
     P, Huu, Lc, Kg, Acl, pv, kv = fac
     _u, _x, _tau, _lam, s, z = it
@@ -241,7 +240,7 @@ def _direction(A, B, R2, fixed, kind, idx, sgn, esg, epi, has_E, fac, it, res, d
         kind, idx, sgn, s, z, rp, rc, ev[0], ev[1], ev[2], rpE, rcE, has_E, esg, epi, a, b, wu,
         ru, rtau, rx, rdyn, zero_n, du1, ev[3],
         qx, qu, qtau, du, dx, dlam, dtau, dx1, dlam1,
-    )  # fmt: skip
+     n, m)  # fmt: skip
     slack_directions(kind, idx, sgn, s, z, rp, rc, c_flat(du), c_flat(dx),
                      c_flat(dtau), ds, dz)  # fmt: skip
     dsE = -rpE - sigma
@@ -250,7 +249,7 @@ def _direction(A, B, R2, fixed, kind, idx, sgn, esg, epi, has_E, fac, it, res, d
 
 @njit(cache=True, error_model="numpy")
 def _newton_step(A, B, Q2, R2, kind, idx, sgn, esg, epi, fixed, has_E, opts, mu, rpE,
-                 fac, it, res, dirs, lin, zero, sl, ev, trace, k):  # fmt: skip
+                 fac, it, res, dirs, lin, zero, sl, ev, trace, k, n, m):  # fmt: skip
     """Factor the Newton matrix, take a predictor-corrector step; False if the factor fails."""
     P, Huu, Lc, Kg, Acl, pv, kv = fac
     u, x, tau, lam, s, z = it
@@ -259,12 +258,12 @@ def _newton_step(A, B, Q2, R2, kind, idx, sgn, esg, epi, fixed, has_E, opts, mu,
     _qx, qu, _qtau, wx, wu, a, b = lin
     zero_nT, zero_qx, zero_u, zero_n = zero
     ds, dz, ds_a, dz_a = sl
-    T, m = u.shape
+    T = u.shape[0]
     nc = kind.shape[0]
     barrier_weights(kind, idx, sgn, s, z, wx, wu, a, b, epi, T, m, False)
     if has_E:
         ev[2] = ev[1] / ev[0]
-    if not riccati_factor(A, B, Q2, R2, wx, wu, fixed, P, Huu, Lc, Kg, Acl):
+    if not riccati_factor(A, B, Q2, R2, wx, wu, fixed, P, Huu, Lc, Kg, Acl, n, m):
         if k < trace.shape[0]:
             trace[k, 3] = s.min()
             trace[k, 4] = z.min()
@@ -273,12 +272,12 @@ def _newton_step(A, B, Q2, R2, kind, idx, sgn, esg, epi, fixed, has_E, opts, mu,
     if has_E:
         ev[3] = energy_direction(A, B, R2, fixed, P, Huu, Lc, Kg, Acl, pv, kv, esg, epi, a, b, wu,
                                  ev[2], zero_qx, zero_nT, zero_n, zero_u, qu, du1, dx1,
-                                 dlam1)  # fmt: skip
+                                 dlam1, n, m)  # fmt: skip
     sE, zE = ev[0], ev[1]
     for j in range(nc):  # predictor
         rc[j] = s[j] * z[j]
     dsE_a, dzE_a = _direction(A, B, R2, fixed, kind, idx, sgn, esg, epi, has_E, fac, it, res, dirs,
-                              lin, zero, ev, rpE, sE * zE, ds_a, dz_a)  # fmt: skip
+                              lin, zero, ev, rpE, sE * zE, ds_a, dz_a, n, m)  # fmt: skip
     alpha = step_length(s, z, ds_a, dz_a, sE, zE, dsE_a, dzE_a, has_E)
     mu_aff = 0.0
     for j in range(nc):
@@ -291,7 +290,7 @@ def _newton_step(A, B, Q2, R2, kind, idx, sgn, esg, epi, fixed, has_E, opts, mu,
         rc[j] = s[j] * z[j] + ds_a[j] * dz_a[j] - cent * mu
     rcE = sE * zE + dsE_a * dzE_a - cent * mu
     dsE, dzE = _direction(A, B, R2, fixed, kind, idx, sgn, esg, epi, has_E, fac, it, res, dirs,
-                          lin, zero, ev, rpE, rcE, ds, dz)  # fmt: skip
+                          lin, zero, ev, rpE, rcE, ds, dz, n, m)  # fmt: skip
     alpha = min(1.0, opts[2] * step_length(s, z, ds, dz, sE, zE, dsE, dzE, has_E))
     if k < trace.shape[0]:
         trace[k, 3] = alpha
@@ -323,7 +322,7 @@ def _stop_code(k, max_iter, tol, pres, dres, gap, phist):
 @njit(cache=True, error_model="numpy")
 def solve_mpc(
     A, B, C, Q2, R2, ulo, uhi, xlo, xhi, E, x0, S,
-    kind, idx, sgn, h, esg, fixed, ufixv, tol, max_iter, polish, trace, opts,
+    kind, idx, sgn, h, esg, fixed, ufixv, tol, max_iter, polish, trace, opts, n, m,
 ):  # fmt: skip
     """Solve the MPC QP by the interior point method; see `battery_adv_env.control.qp`.
 
@@ -342,24 +341,23 @@ def solve_mpc(
     (row 0: ``x0`` / unused). ``code`` is `CODE_OPTIMAL`, `CODE_INACCURATE`,
     `CODE_FAILED` or `CODE_BAD_INPUT` (a NaN or inf in ``x0`` or ``S``).
     """
-    T, m = ulo.shape
-    n = A.shape[0]
-    c = forcing_term(C, x0, S)
+    T = ulo.shape[0]
+    c = forcing_term(C, x0, S, n, m)
     if c.shape[0] != T:
         return failed_result(T, n, m, x0, CODE_BAD_INPUT)
     nc = kind.shape[0]
     has_E = math.isfinite(E)
-    epi = epigraph_entries(esg, fixed, has_E)
+    epi = epigraph_entries(esg, fixed, has_E, n, m)
     xs_data = max(1.0, E) if has_E else 1.0
     for j in range(nc):
         xs_data = max(xs_data, abs(h[j]))
     fac, it, res, dirs, lin, sl, zero = _workspace(T, n, m, nc)
     if nc == 0 and not has_E:
         return _unconstrained(A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, fixed, ufixv, fac, it,
-                              lin, zero)  # fmt: skip
+                              lin, zero, n, m)  # fmt: skip
     ev = np.array([1.0, 1.0, 1.0, 1.0])  # sE, zE, wE, sigma_den
     if not _start(A, B, Q2, R2, c, x0, E, has_E, kind, idx, sgn, h, esg, epi, fixed, ufixv, opts,
-                  fac, it, res, dirs, lin, zero, ev):  # fmt: skip
+                  fac, it, res, dirs, lin, zero, ev, n, m):  # fmt: skip
         return failed_result(T, n, m, x0)
     u, _x, _tau, lam, s, z = it
     phist = np.zeros(max_iter + 1)
@@ -367,7 +365,7 @@ def solve_mpc(
     for k in range(max_iter + 1):
         mu, pres, dres, gap, xs, gs, rpE = _measure(A, B, Q2, R2, c, xlo, xhi, E, has_E, kind, idx,
                                                     sgn, h, esg, epi, fixed, xs_data, it, res,
-                                                    ev)  # fmt: skip
+                                                    ev, n, m)  # fmt: skip
         phist[k] = pres
         if not (math.isfinite(pres) and math.isfinite(dres) and math.isfinite(gap)):
             code = CODE_FAILED
@@ -378,23 +376,24 @@ def solve_mpc(
         if polish and gap < opts[3] and pres < opts[3] and dres < opts[3]:
             pol = polish_from_iterate(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn, h,
                                       esg, epi, fixed, u, s, z, ev[0], ev[1], gs, xs,
-                                      4)  # fmt: skip
+                                      4, n, m)  # fmt: skip
             if k < trace.shape[0]:
                 trace[k, 5] = pol[10] if pol[0] else -pol[10]
             if pol[0]:
                 return finish(A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, pol[1], pol[3], pol[4],
-                              pol[5], pol[6], pol[7], pol[8], pol[9], k, True, mu)  # fmt: skip
+                              pol[5], pol[6], pol[7], pol[8], pol[9], k, True, mu,
+                              n, m)  # fmt: skip
         stop = _stop_code(k, max_iter, tol, pres, dres, gap, phist)
         if stop >= 0:
             code = stop
             break
         if not _newton_step(A, B, Q2, R2, kind, idx, sgn, esg, epi, fixed, has_E, opts, mu, rpE,
-                            fac, it, res, dirs, lin, zero, sl, ev, trace, k):  # fmt: skip
+                            fac, it, res, dirs, lin, zero, sl, ev, trace, k, n, m):  # fmt: skip
             code = CODE_FAILED
             break
     if code == CODE_FAILED:
         return failed_result(T, n, m, x0)
     zul, zuu, zxl, zxu, nuE, g = iterate_multipliers(B, R2, kind, idx, sgn, esg, epi, fixed,
-                                                      has_E, u, lam, z, ev[1])  # fmt: skip
+                                                      has_E, u, lam, z, ev[1], n, m)  # fmt: skip
     return finish(A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, u, lam, zul, zuu, zxl, zxu, nuE, g,
-                  iters, False, mu)  # fmt: skip
+                  iters, False, mu, n, m)  # fmt: skip

@@ -28,10 +28,8 @@ def _bounds_at(v, lo, hi, zl, zu, xl, pr, cp, du):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _inputs_at(B, R2, ulo, uhi, t, u, lam, zul, zuu, nuE, g):
+def _inputs_at(B, R2, ulo, uhi, t, u, lam, zul, zuu, nuE, g, n, m):
     """Stage ``t``'s input rows: ``(gs, xs, stat, prim, comp, dual, sub, u'R2 u, |u|_1)``."""
-    m = u.shape[1]
-    n = B.shape[0]
     gl, xl, st, pr, cp, du, sb, quad, l1 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     for i in range(m):
         ui, zl, zu = u[t, i], zul[t, i], zuu[t, i]
@@ -59,10 +57,9 @@ def _inputs_at(B, R2, ulo, uhi, t, u, lam, zul, zuu, nuE, g):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _states_at(A, Q2, xlo, xhi, t, lam, zxl, zxu, x):
+def _states_at(A, Q2, xlo, xhi, t, lam, zxl, zxu, x, n, m):
     """State ``x_t``'s rows (``t >= 1``): ``(gs, xs, stat, prim, comp, dual, x'Q2 x, excess)``."""
     T = lam.shape[0] - 1
-    n = A.shape[0]
     gl, xl, st, pr, cp, du, quad, viol = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     for i in range(n):
         xi, zl, zu = x[t, i], zxl[t, i], zxu[t, i]
@@ -88,15 +85,16 @@ def _states_at(A, Q2, xlo, xhi, t, lam, zxl, zxu, x):
 
 
 @njit(cache=True, error_model="numpy")
-def certificate(A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, u, lam, zul, zuu, zxl, zxu, nuE, g, x):
+def certificate(
+    A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, u, lam, zul, zuu, zxl, zxu, nuE, g, x, n, m
+):
     """`kkt_measure` and `objective_violation` of the plan in one pass: ``(kkt, J, violation)``.
 
     Rolls ``u`` out into ``x`` stage by stage and measures each stage's rows
     as soon as its state exists (the same residual, objective and violation as
     the two functions, up to the order of the sums).
     """
-    T, m = u.shape
-    n = A.shape[0]
+    T = u.shape[0]
     gs, xs, stat, prim, comp, dual, sub = 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0
     J = 0.0
     for i in range(n):
@@ -114,8 +112,8 @@ def certificate(A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, u, lam, zul, zuu, zx
                 s += B[i, j] * u[t, j]
             x[t + 1, i] = s
         gu, xu, su, pu, cu, du, sb, qu, a1 = _inputs_at(B, R2, ulo, uhi, t, u, lam, zul, zuu, nuE,
-                                                       g)  # fmt: skip
-        gx, xx, sx, px, cx, dx, qx, vx = _states_at(A, Q2, xlo, xhi, t + 1, lam, zxl, zxu, x)
+                                                       g, n, m)  # fmt: skip
+        gx, xx, sx, px, cx, dx, qx, vx = _states_at(A, Q2, xlo, xhi, t + 1, lam, zxl, zxu, x, n, m)
         gs, xs, stat = max(gs, max(gu, gx)), max(xs, max(xu, xx)), max(stat, max(su, sx))
         prim, comp, dual = max(prim, max(pu, px)), max(comp, max(cu, cx)), max(dual, max(du, dx))
         sub = max(sub, sb)
@@ -135,7 +133,9 @@ def certificate(A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, u, lam, zul, zuu, zx
 
 
 @njit(cache=True, error_model="numpy")
-def kkt_measure(A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, u, lam, zul, zuu, zxl, zxu, nuE, g, x):
+def kkt_measure(
+    A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, u, lam, zul, zuu, zxl, zxu, nuE, g, x, n, m
+):
     """Roll ``u`` out into ``x`` and return the scale-aware KKT residual of the plan.
 
     ``xlo``/``xhi``/``zxl``/``zxu``/``lam`` have shape ``(T+1, n)`` (row 0 unused).
@@ -145,18 +145,17 @@ def kkt_measure(A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, u, lam, zul, zuu, zx
     ``max(1, largest |u|, |x| or finite bound)``.
     """
     return certificate(A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, u, lam, zul, zuu, zxl, zxu,
-                       nuE, g, x)[0]  # fmt: skip
+                       nuE, g, x, n, m)[0]  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy")
-def objective_violation(Q2, R2, xlo, xhi, E, u, x):
+def objective_violation(Q2, R2, xlo, xhi, E, u, x, n, m):
     """Return ``(J, violation)``: the cost of Eq. (2) and the total violation.
 
     The violation sums the excess over the state bounds (``xlo``/``xhi`` of shape
     ``(T+1, n)``) and over the energy budget.
     """
-    T, m = u.shape
-    n = x.shape[1]
+    T = u.shape[0]
     J = 0.0
     viol = 0.0
     l1 = 0.0
@@ -181,10 +180,9 @@ def objective_violation(Q2, R2, xlo, xhi, E, u, x):
 
 
 @njit(cache=True, error_model="numpy")
-def input_stationarity(B, R2, u, lam, zul, zuu, nuE, g):
+def input_stationarity(B, R2, u, lam, zul, zuu, nuE, g, n, m):
     """Largest |input stationarity residual| (used to verify a polished point)."""
-    T, m = u.shape
-    n = B.shape[0]
+    T = u.shape[0]
     worst = 0.0
     for t in range(T):
         for i in range(m):

@@ -36,11 +36,10 @@ def newton_direction(
     A, B, R2, fixed, ufix, P, Huu, Lc, Kg, Acl, pv, kv,
     kind, idx, sgn, s, z, rp, rc, sE, zE, wE, rpE, rcE, has_E, esg, epi, a, b, wu,
     ru, rtau, rx, rdyn, xstart, du1, sig_den,
-    qx, qu, qtau, du, dx, dlam, dtau, dx1, dlam1,
+    qx, qu, qtau, du, dx, dlam, dtau, dx1, dlam1, n, m,
 ):  # fmt: skip
     """Solve one Newton system; returns ``sigma = a_E' dv`` (the energy-row step)."""
-    T, m = du.shape
-    n = dx.shape[1]
+    T = du.shape[0]
     qxf = c_flat(qx)
     quf = c_flat(qu)
     qtf = c_flat(qtau)
@@ -69,9 +68,8 @@ def newton_direction(
         for i in range(m):
             if epi[t, i]:
                 qu[t, i] -= b[t, i] / a[t, i] * qtau[t, i]
-    riccati_solve(
-        A, B, R2, wu, fixed, ufix, P, Huu, Lc, Kg, Acl, qx, qu, rdyn, xstart, pv, kv, dx, du, dlam
-    )
+    riccati_solve(A, B, R2, wu, fixed, ufix, P, Huu, Lc, Kg, Acl, qx, qu, rdyn, xstart, pv, kv, dx,
+                  du, dlam, n, m)  # fmt: skip
     sigma = 0.0
     if has_E:
         num = 0.0
@@ -152,9 +150,9 @@ def barrier_weights(kind, idx, sgn, s, z, wx, wu, a, b, epi, T, m, unit):
 
 @njit(cache=True, error_model="numpy")
 def energy_direction(A, B, R2, fixed, P, Huu, Lc, Kg, Acl, pv, kv, esg, epi, a, b, wu, wE,
-                      zero_qx, zero_nT, zero_n, zero_u, qu, du1, dx1, dlam1):  # fmt: skip
+                      zero_qx, zero_nT, zero_n, zero_u, qu, du1, dx1, dlam1, n, m):  # fmt: skip
     """Response to the energy row's rank-one term; returns the Sherman-Morrison denominator."""
-    T, m = qu.shape
+    T = qu.shape[0]
     for t in range(T):
         for i in range(m):
             if epi[t, i]:
@@ -162,7 +160,7 @@ def energy_direction(A, B, R2, fixed, P, Huu, Lc, Kg, Acl, pv, kv, esg, epi, a, 
             else:
                 qu[t, i] = esg[t, i] * wE
     riccati_solve(A, B, R2, wu, fixed, zero_u, P, Huu, Lc, Kg, Acl, zero_qx, qu, zero_nT,
-                  zero_n, pv, kv, dx1, du1, dlam1)  # fmt: skip
+                  zero_n, pv, kv, dx1, du1, dlam1, n, m)  # fmt: skip
     den = 1.0
     for t in range(T):
         for i in range(m):
@@ -174,9 +172,9 @@ def energy_direction(A, B, R2, fixed, P, Huu, Lc, Kg, Acl, pv, kv, esg, epi, a, 
 
 
 @njit(cache=True, error_model="numpy")
-def energy_lhs(u, tau, esg, epi):
+def energy_lhs(u, tau, esg, epi, n, m):
     """The energy row's left-hand side: ``sum |u|`` with ``tau`` for the entries of open sign."""
-    T, m = u.shape
+    T = u.shape[0]
     acc = 0.0
     for t in range(T):
         for i in range(m):
@@ -186,10 +184,9 @@ def energy_lhs(u, tau, esg, epi):
 
 @njit(cache=True, error_model="numpy")
 def residuals(A, B, Q2, R2, c, kind, idx, sgn, h, esg, epi, E, has_E,
-               u, x, tau, lam, s, z, sE, zE, ru, rtau, rx, rdyn, rp):  # fmt: skip
+               u, x, tau, lam, s, z, sE, zE, ru, rtau, rx, rdyn, rp, n, m):  # fmt: skip
     """Fill the dual, dynamics and primal residuals; return the mean complementarity."""
-    T, m = u.shape
-    n = A.shape[0]
+    T = u.shape[0]
     for t in range(T):
         for i in range(m):
             acc = 0.0

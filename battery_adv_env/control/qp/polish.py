@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from battery_adv_env.control.qp.dense import chol, chol_solve
+from battery_adv_env.control.qp.dense import ldl, ldl_solve
 from battery_adv_env.control.qp.riccati import riccati_factor, riccati_solve
 from battery_adv_env.control.qp.views import c_fill, c_flat
 
@@ -17,9 +17,9 @@ __all__ = ["polish_on", "polish_solve", "polish_workspace"]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _fixed_values(ucode, ulo, uhi, ufix, fixed):
+def _fixed_values(ucode, ulo, uhi, ufix, fixed, n, m):
     """Write which inputs are fixed into ``fixed`` and their values into ``ufix`` (0 where free)."""
-    T, m = ucode.shape
+    T = ucode.shape[0]
     for t in range(T):
         for i in range(m):
             cd = ucode[t, i]
@@ -33,12 +33,11 @@ def _fixed_values(ucode, ulo, uhi, ufix, fixed):
 
 
 @njit(cache=True, error_model="numpy")
-def _coupling_solves(A, B, R2, wu, fixed, fac, gsign, has_row_E, row_idx, coup):
+def _coupling_solves(A, B, R2, wu, fixed, fac, gsign, has_row_E, row_idx, coup, n, m):
     """Fill ``coup = (U_j, X_j, L_j)``: the LQ's response to a unit multiplier on each row."""
     P, Huu, Lc, Kg, Acl, pv, kv = fac
     Uj, Xj, Lj = coup
-    T, m = wu.shape
-    n = A.shape[0]
+    T = wu.shape[0]
     off = 1 if has_row_E else 0
     zero_e = np.zeros((T, n))
     zero_x = np.zeros(n)
@@ -57,15 +56,15 @@ def _coupling_solves(A, B, R2, wu, fixed, fac, gsign, has_row_E, row_idx, coup):
         riccati_solve(
             A, B, R2, wu, fixed, zero_u, P, Huu, Lc, Kg, Acl, qx, qu, zero_e, zero_x, pv, kv,
             Xj[r], Uj[r], Lj[r],
-        )  # fmt: skip
+         n, m)  # fmt: skip
         if r >= off:
             qxf[row_idx[r - off]] = 0.0
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _coupling_multipliers(u, x, fixed, gsign, has_row_E, dE, row_idx, row_h, Uj, Xj):
+def _coupling_multipliers(u, x, fixed, gsign, has_row_E, dE, row_idx, row_h, Uj, Xj, n, m):
     """Solve the Schur complement ``Sc nu = rhs`` of the coupling rows; ``(ok, nu)``."""
-    T, m = u.shape
+    T = u.shape[0]
     off = 1 if has_row_E else 0
     nrow = row_idx.shape[0] + off
     Sc = np.empty((nrow, nrow))  # Sc[i, j] = D_i v_j (negative definite), rhs = d - D v0
@@ -93,17 +92,18 @@ def _coupling_multipliers(u, x, fixed, gsign, has_row_E, dE, row_idx, row_h, Uj,
             avg = 0.5 * (Sc[r, q] + Sc[q, r])
             Sc[r, q] = avg
             Sc[q, r] = avg
-    if not chol(Sc, nrow):
+    if not ldl(Sc, nrow):
         return False, rhs
-    chol_solve(Sc, rhs, nrow)
+    ldl_solve(Sc, rhs, nrow)
     return True, rhs
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _box_multipliers(B, R2, ulo, uhi, ucode, gsign, ufix, has_row_E, u, lam, nuE, zul, zuu, g):
+def _box_multipliers(
+    B, R2, ulo, uhi, ucode, gsign, ufix, has_row_E, u, lam, nuE, zul, zuu, g, n, m
+):
     """Box multipliers and the energy subgradient of the fixed entries, from input stationarity."""
-    T, m = u.shape
-    n = B.shape[0]
+    T = u.shape[0]
     for t in range(T):
         for i in range(m):
             rho = 0.0
@@ -161,7 +161,7 @@ def polish_workspace(T, n, m, nrow):
 
 @njit(cache=True, error_model="numpy")
 def polish_solve(
-    A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, energy_row, row_idx, row_sgn, row_h
+    A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, energy_row, row_idx, row_sgn, row_h, n, m
 ):
     """Solve the QP with inputs fixed by ``ucode`` and the given coupling equalities.
 
@@ -174,17 +174,17 @@ def polish_solve(
     Returns ``(ok, u, x, lam, zul, zuu, zxl, zxu, nuE, g)`` in new arrays; ``ok``
     is False if a factorisation failed (degenerate active set).
     """
-    T, m = ulo.shape
+    T = ulo.shape[0]
     nrow = row_idx.shape[0] + (1 if energy_row else 0)
     fac, coup, work = polish_workspace(T, A.shape[0], m, nrow)
     return polish_on(A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, energy_row, row_idx,
-                     row_sgn, row_h, fac, coup, work, False)  # fmt: skip
+                     row_sgn, row_h, fac, coup, work, False, n, m)  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _energy_rhs(E, energy_row, fixed, ufix):
+def _energy_rhs(E, energy_row, fixed, ufix, n, m):
     """``(has_row_E, dE)``: whether the energy row has a free entry, and its right-hand side."""
-    T, m = fixed.shape
+    T = fixed.shape[0]
     has_row_E = False
     dE = E
     if energy_row:
@@ -199,7 +199,7 @@ def _energy_rhs(E, energy_row, fixed, ufix):
 
 @njit(cache=True, error_model="numpy")
 def polish_on(A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, energy_row, row_idx, row_sgn,
-              row_h, fac, coup, work, factored):  # fmt: skip
+              row_h, fac, coup, work, factored, n, m):  # fmt: skip
     """`polish_solve` on the workspace of `polish_workspace` (the outputs are its arrays).
 
     With ``factored`` the workspace already holds the factor and the responses of
@@ -207,23 +207,25 @@ def polish_on(A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, energy_row, row_id
     right-hand side is solved; otherwise both are computed into it.
     """
     u, x, lam, zul, zuu, zxl, zxu, g, ufix, zx, zu, fixed = work
-    _fixed_values(ucode, ulo, uhi, ufix, fixed)
+    _fixed_values(ucode, ulo, uhi, ufix, fixed, n, m)
     P, Huu, Lc, Kg, Acl, pv, kv = fac
     for a in (zul, zuu, zxl, zxu):
         c_fill(a, 0.0)
     for i in range(lam.shape[1]):
         lam[0, i] = 0.0  # row 0 unused (the solve fills rows 1 .. T)
     nuE = 0.0
-    if not factored and not riccati_factor(A, B, Q2, R2, zx, zu, fixed, P, Huu, Lc, Kg, Acl):
+    if not factored and not riccati_factor(A, B, Q2, R2, zx, zu, fixed, P, Huu, Lc, Kg, Acl, n, m):
         return (False, u, x, lam, zul, zuu, zxl, zxu, nuE, g)
     riccati_solve(A, B, R2, zu, fixed, ufix, P, Huu, Lc, Kg, Acl, zx, zu, c, x0, pv, kv, x, u,
-                  lam)  # fmt: skip
-    has_row_E, dE = _energy_rhs(E, energy_row, fixed, ufix)
+                  lam, n, m)  # fmt: skip
+    has_row_E, dE = _energy_rhs(E, energy_row, fixed, ufix, n, m)
     if row_idx.shape[0] + (1 if has_row_E else 0) > 0:
         if not factored:
-            _coupling_solves(A, B, R2, zu, fixed, fac, gsign, has_row_E, row_idx, coup)
+            _coupling_solves(A, B, R2, zu, fixed, fac, gsign, has_row_E, row_idx, coup, n, m)
         Uj, Xj, Lj = coup
-        ok, nus = _coupling_multipliers(u, x, fixed, gsign, has_row_E, dE, row_idx, row_h, Uj, Xj)
+        ok, nus = _coupling_multipliers(
+            u, x, fixed, gsign, has_row_E, dE, row_idx, row_h, Uj, Xj, n, m
+        )
         if not ok:
             return (False, u, x, lam, zul, zuu, zxl, zxu, nuE, g)
         off = 1 if has_row_E else 0
@@ -235,7 +237,7 @@ def polish_on(A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, energy_row, row_id
                 c_flat(zxu)[row_idx[r - off]] = nus[r]
             else:
                 c_flat(zxl)[row_idx[r - off]] = -nus[r]
-    _box_multipliers(B, R2, ulo, uhi, ucode, gsign, ufix, has_row_E, u, lam, nuE, zul, zuu, g)
+    _box_multipliers(B, R2, ulo, uhi, ucode, gsign, ufix, has_row_E, u, lam, nuE, zul, zuu, g, n, m)
     return (True, u, x, lam, zul, zuu, zxl, zxu, nuE, g)
 
 

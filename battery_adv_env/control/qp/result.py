@@ -32,9 +32,8 @@ __all__ = [
 
 
 @njit(cache=True, error_model="numpy")
-def forcing_term(C, x0, S):
+def forcing_term(C, x0, S, n, m):
     """Return ``c_t = C S_t`` ``(T, n)``, or an empty array if ``x0`` or ``S`` is not finite."""
-    n = C.shape[0]
     for i in range(x0.shape[0]):
         if not math.isfinite(x0[i]):
             return np.empty((0, n))
@@ -66,13 +65,12 @@ def failed_result(T, n, m, x0, code=CODE_FAILED):
 
 @njit(cache=True, error_model="numpy")
 def finish(A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, u, lam, zul, zuu, zxl, zxu, nuE, g,
-           iters, polished, mu):  # fmt: skip
+           iters, polished, mu, n, m):  # fmt: skip
     """Roll the plan out, measure its KKT residual and build the result (code by that residual)."""
     T, _m = u.shape
-    n = A.shape[0]
     x = np.empty((T + 1, n))
     kkt, obj, viol = certificate(
-        A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, u, lam, zul, zuu, zxl, zxu, nuE, g, x
+        A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, u, lam, zul, zuu, zxl, zxu, nuE, g, x, n, m
     )
     code = CODE_OPTIMAL if kkt <= KKT_OPTIMAL else CODE_INACCURATE
     if not math.isfinite(kkt):
@@ -81,9 +79,9 @@ def finish(A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, u, lam, zul, zuu, zxl, zx
 
 
 @njit(cache=True, error_model="numpy")
-def epigraph_entries(esg, fixed, has_E):
+def epigraph_entries(esg, fixed, has_E, n, m):
     """The input entries whose sign the box leaves open (an epigraph variable in the energy row)."""
-    T, m = esg.shape
+    T = esg.shape[0]
     epi = np.zeros((T, m), dtype=np.bool_)
     if has_E:
         for t in range(T):
@@ -93,9 +91,9 @@ def epigraph_entries(esg, fixed, has_E):
 
 
 @njit(cache=True, error_model="numpy")
-def fixed_multipliers(B, R2, fixed, u, lam, nuE, g, zul, zuu):
+def fixed_multipliers(B, R2, fixed, u, lam, nuE, g, zul, zuu, n, m):
     """A fixed entry's box multiplier is whatever balances its input stationarity."""
-    T, m = u.shape
+    T = u.shape[0]
     for t in range(T):
         for i in range(m):
             if fixed[t, i]:
@@ -111,10 +109,9 @@ def fixed_multipliers(B, R2, fixed, u, lam, nuE, g, zul, zuu):
 
 
 @njit(cache=True, error_model="numpy")
-def iterate_multipliers(B, R2, kind, idx, sgn, esg, epi, fixed, has_E, u, lam, z, zE):
+def iterate_multipliers(B, R2, kind, idx, sgn, esg, epi, fixed, has_E, u, lam, z, zE, n, m):
     """The multipliers of an unpolished iterate: ``(zul, zuu, zxl, zxu, nuE, g)``."""
-    T, m = u.shape
-    n = lam.shape[1]
+    T = u.shape[0]
     zul, zuu, g = np.zeros((T, m)), np.zeros((T, m)), np.zeros((T, m))
     zxl, zxu = np.zeros((T + 1, n)), np.zeros((T + 1, n))
     for j in range(kind.shape[0]):
@@ -130,5 +127,5 @@ def iterate_multipliers(B, R2, kind, idx, sgn, esg, epi, fixed, has_E, u, lam, z
         for t in range(T):
             for i in range(m):
                 g[t, i] = g[t, i] / nuE if epi[t, i] else esg[t, i]
-    fixed_multipliers(B, R2, fixed, u, lam, nuE, g, zul, zuu)
+    fixed_multipliers(B, R2, fixed, u, lam, nuE, g, zul, zuu, n, m)
     return zul, zuu, zxl, zxu, nuE, g

@@ -5,191 +5,122 @@ The LQ problem::
     min sum_t 1/2 u'(R2 + diag wu_t) u + qu_t'u + sum_{t>=1} 1/2 x'(Q2 + diag wx_t) x + qx_t'x
     s.t. x_{t+1} = A x_t + B u_t + e_t, x_0 = xstart, u_t[i] = ufix_t[i] where fixed_t[i]
 
-in ``O(T (n + m)^3)`` with hand-made small Cholesky loops and Joseph-form
-updates (accurate when barrier weights reach 1e12); ``n = m = 1`` runs a scalar
-recursion.
+in ``O(T (n + m)^3)`` with hand-made small LDL' loops and Joseph-form
+updates (accurate when barrier weights reach 1e12). One code path for every
+``n, m``: the dimensions are arguments, compile-time constants in the entry
+points of `battery_adv_env.control.qp.dims`.
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 
-from battery_adv_env.control.qp.dense import chol, chol_solve
+from battery_adv_env.control.qp.dense import ldl, ldl_solve
 
 __all__ = ["riccati_factor", "riccati_solve"]
 
 
-@njit(cache=True, error_model="numpy")
-def _joseph(Q2, R2, wx, wu, t, Pn, K, Ac, PAc, HK, Pt):
+@njit(cache=True, error_model="numpy", inline="always")
+def _joseph(Q2, R2, wx, wu, t, P, Kg, Acl, PAc, HK, n, m):
     """Joseph form ``P_t = Q_t + K' Hu K + Acl' P_{t+1} Acl`` (symmetric by construction)."""
-    n = Pt.shape[0]
-    m = K.shape[0]
     for i in range(n):
         for j in range(n):
             acc = 0.0
             for k in range(n):
-                acc += Pn[i, k] * Ac[k, j]
+                acc += P[t + 1, i, k] * Acl[t, k, j]
             PAc[i, j] = acc
     for i in range(m):
         for j in range(n):
-            acc = wu[t, i] * K[i, j]
+            acc = wu[t, i] * Kg[t, i, j]
             for k in range(m):
-                acc += R2[i, k] * K[k, j]
+                acc += R2[i, k] * Kg[t, k, j]
             HK[i, j] = acc
     for i in range(n):
         for j in range(i, n):
             acc = Q2[i, j]
             for k in range(m):
-                acc += K[k, i] * HK[k, j]
+                acc += Kg[t, k, i] * HK[k, j]
             for k in range(n):
-                acc += Ac[k, i] * PAc[k, j]
-            Pt[i, j] = acc + wx[t, i] if i == j else acc
+                acc += Acl[t, k, i] * PAc[k, j]
+            P[t, i, j] = acc + wx[t, i] if i == j else acc
     for i in range(n):
         for j in range(i):
-            Pt[i, j] = Pt[j, i]
+            P[t, i, j] = P[t, j, i]
 
 
 @njit(cache=True, error_model="numpy")
-def riccati_factor(A, B, Q2, R2, wx, wu, fixed, P, Huu, Lc, Kg, Acl):
+def riccati_factor(A, B, Q2, R2, wx, wu, fixed, P, Huu, Lc, Kg, Acl, n, m):
     """Backward Riccati factorisation (matrices only); returns False on a non-PD pivot.
 
     Shapes: wx ``(T+1, n)`` (row 0 unused), wu/fixed ``(T, m)``, P ``(T+1, n, n)``,
-    Huu/Lc ``(T, m, m)``, Kg ``(T, m, n)``, Acl ``(T, n, n)``.
+    Huu/Lc ``(T, m, m)``, Kg ``(T, m, n)``, Acl ``(T, n, n)``. The stages index
+    the arrays directly (no per-stage views, whose reference counting costs more
+    than a small stage's arithmetic); ``L`` is factorised in a workspace.
     """
     T = wu.shape[0]
-    n = A.shape[0]
-    m = B.shape[1]
-    if n == 1 and m == 1:
-        return _factor_1(A[0, 0], B[0, 0], Q2[0, 0], R2[0, 0], wx, wu, fixed, P, Huu, Lc, Kg, Acl)
     PB = np.empty((n, m))
     G = np.empty((m, n))
     PAc = np.empty((n, n))
     HK = np.empty((m, n))
+    L = np.empty((m, m))
     col = np.empty(m)
     for i in range(n):
         for j in range(n):
             P[T, i, j] = Q2[i, j]
         P[T, i, i] += wx[T, i]
     for t in range(T - 1, -1, -1):
-        Pn = P[t + 1]
         for i in range(n):
             for j in range(m):
                 acc = 0.0
                 for k in range(n):
-                    acc += Pn[i, k] * B[k, j]
+                    acc += P[t + 1, i, k] * B[k, j]
                 PB[i, j] = acc
-        H = Huu[t]
         for i in range(m):
             for j in range(m):
-                acc = R2[i, j]
+                acc = R2[i, j] + (wu[t, i] if i == j else 0.0)
                 for k in range(n):
                     acc += B[k, i] * PB[k, j]
-                H[i, j] = acc
-            H[i, i] += wu[t, i]
+                Huu[t, i, j] = acc
+                if fixed[t, i] or fixed[t, j]:
+                    L[i, j] = 1.0 if i == j else 0.0
+                else:
+                    L[i, j] = acc
         for i in range(m):
             for j in range(n):
                 acc = 0.0
                 for k in range(n):
                     acc += PB[k, i] * A[k, j]
                 G[i, j] = acc
-        L = Lc[t]
+        if not ldl(L, m):
+            return False
         for i in range(m):
             for j in range(m):
-                if fixed[t, i] or fixed[t, j]:
-                    L[i, j] = 1.0 if i == j else 0.0
-                else:
-                    L[i, j] = H[i, j]
-        if not chol(L, m):
-            return False
-        K = Kg[t]
+                Lc[t, i, j] = L[i, j]
         for j in range(n):
             for i in range(m):
                 col[i] = 0.0 if fixed[t, i] else -G[i, j]
-            chol_solve(L, col, m)
+            ldl_solve(L, col, m)
             for i in range(m):
-                K[i, j] = col[i]
-        Ac = Acl[t]
+                Kg[t, i, j] = col[i]
         for i in range(n):
             for j in range(n):
                 acc = A[i, j]
                 for k in range(m):
-                    acc += B[i, k] * K[k, j]
-                Ac[i, j] = acc
+                    acc += B[i, k] * Kg[t, k, j]
+                Acl[t, i, j] = acc
         if t >= 1:
-            _joseph(Q2, R2, wx, wu, t, Pn, K, Ac, PAc, HK, P[t])
+            _joseph(Q2, R2, wx, wu, t, P, Kg, Acl, PAc, HK, n, m)
     return True
 
 
-@njit(cache=True, error_model="numpy")
-def _factor_1(a, b, q2, r2, wx, wu, fixed, P, Huu, Lc, Kg, Acl):
-    """`riccati_factor` for ``n = m = 1`` (scalar recursion)."""
-    T = wu.shape[0]
-    p = q2 + wx[T, 0]
-    P[T, 0, 0] = p
-    for t in range(T - 1, -1, -1):
-        hu = r2 + wu[t, 0]
-        H = hu + b * b * p
-        Huu[t, 0, 0] = H
-        if fixed[t, 0]:
-            Lc[t, 0, 0] = 1.0
-            k = 0.0
-        else:
-            if not H > 0.0:
-                return False
-            Lc[t, 0, 0] = math.sqrt(H)
-            k = -(b * p * a) / H
-        Kg[t, 0, 0] = k
-        ac = a + b * k
-        Acl[t, 0, 0] = ac
-        if t >= 1:
-            p = q2 + wx[t, 0] + k * k * hu + ac * ac * p
-            P[t, 0, 0] = p
-    return True
+@njit(cache=True, error_model="numpy", inline="always")
+def _forward(B, P, Kg, Acl, kv, pv, e, xstart, x, u, lam, n, m):
+    """Forward pass: ``u_t = K_t x_t + k_t``, ``lam_t = P_t x_t + p_t`` and the states.
 
-
-@njit(cache=True, error_model="numpy")
-def _solve_1(b, r2, wu, fixed, ufix, P, Huu, Kg, Acl, qx, qu, e, x0, pv, kv, x, u, lam):
-    """`riccati_solve` for ``n = m = 1``.
-
-    Both passes are written so that the stage-to-stage dependency is two or three
-    multiply-adds: the division by ``Huu`` acts on terms known before the
-    previous stage's ``p`` (``k_t = alpha_t - beta_t p_{t+1}``), and the forward
-    pass steps ``x`` with the closed-loop ``Acl`` (``u_t`` hangs off that chain).
+    ``x_{t+1} = Acl_t x_t + (B k_t + e_t)``: one closed-loop product per stage.
     """
-    T = wu.shape[0]
-    p = qx[T, 0]
-    pv[T, 0] = p
-    for t in range(T - 1, -1, -1):
-        Pn = P[t + 1, 0, 0]
-        et = e[t, 0]
-        if fixed[t, 0]:
-            k = ufix[t, 0]
-        else:
-            hi = 1.0 / Huu[t, 0, 0]
-            k = -(qu[t, 0] + b * Pn * et) * hi - (b * hi) * p
-        kv[t, 0] = k
-        if t >= 1:
-            y = (Pn * b) * k + (Pn * et + p)
-            p = (qx[t, 0] + Kg[t, 0, 0] * (qu[t, 0] + (r2 + wu[t, 0]) * k)) + Acl[t, 0, 0] * y
-            pv[t, 0] = p
-    xt = x0
-    x[0, 0] = xt
-    for t in range(T):
-        kt = kv[t, 0]
-        u[t, 0] = Kg[t, 0, 0] * xt + kt
-        xt = Acl[t, 0, 0] * xt + (b * kt + e[t, 0])
-        x[t + 1, 0] = xt
-        lam[t + 1, 0] = P[t + 1, 0, 0] * xt + pv[t + 1, 0]
-
-
-@njit(cache=True, error_model="numpy")
-def _forward(A, B, P, Kg, kv, pv, e, xstart, x, u, lam):
-    """Forward pass: ``u_t = K_t x_t + k_t``, the dynamics, ``lam_t = P_t x_t + p_t``."""
-    T, m = kv.shape
-    n = A.shape[0]
+    T = kv.shape[0]
     for i in range(n):
         x[0, i] = xstart[i]
     for t in range(T):
@@ -200,10 +131,10 @@ def _forward(A, B, P, Kg, kv, pv, e, xstart, x, u, lam):
             u[t, i] = acc
         for i in range(n):
             acc = e[t, i]
-            for j in range(n):
-                acc += A[i, j] * x[t, j]
             for j in range(m):
-                acc += B[i, j] * u[t, j]
+                acc += B[i, j] * kv[t, j]
+            for j in range(n):
+                acc += Acl[t, i, j] * x[t, j]
             x[t + 1, i] = acc
         for i in range(n):
             acc = pv[t + 1, i]
@@ -212,25 +143,50 @@ def _forward(A, B, P, Kg, kv, pv, e, xstart, x, u, lam):
             lam[t + 1, i] = acc
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _fixed_term(B, R2, wu, fixed, ufix, Pn, Kg, Acl, t, pb, cf, n, m):
+    """``cf = sum_{i fixed} (K_t' Hu_t + Acl_t' P_{t+1} B)[:, i] ufix_t[i]``, ``Hu = R2 + diag wu``.
+
+    The same matrix has zero columns for the free inputs (their stationarity, ``H K = -G``),
+    so ``(K' Hu + Acl' P B) k_t`` is this term whatever the free part of ``k_t``.
+    """
+    for j in range(n):
+        cf[j] = 0.0
+    for i in range(m):
+        if fixed[t, i]:
+            f = ufix[t, i]
+            for k in range(n):
+                acc = 0.0
+                for q in range(n):
+                    acc += Pn[k, q] * B[q, i]
+                pb[k] = acc
+            for j in range(n):
+                acc = 0.0
+                for k in range(m):
+                    acc += Kg[t, k, j] * (R2[k, i] + (wu[t, i] if k == i else 0.0))
+                for k in range(n):
+                    acc += Acl[t, k, j] * pb[k]
+                cf[j] += acc * f
+
+
 @njit(cache=True, error_model="numpy")
 def riccati_solve(
-    A, B, R2, wu, fixed, ufix, P, Huu, Lc, Kg, Acl, qx, qu, e, xstart, pv, kv, x, u, lam
+    A, B, R2, wu, fixed, ufix, P, Huu, Lc, Kg, Acl, qx, qu, e, xstart, pv, kv, x, u, lam, n, m
 ):
     """Back-substitution and forward pass for one right-hand side (after `riccati_factor`).
 
     Fills ``x`` ``(T+1, n)``, ``u`` ``(T, m)`` and the costates ``lam`` ``(T+1, n)``
     (``lam[t]`` is the multiplier of ``x_t = A x_{t-1} + ...``, row 0 unused).
+
+    The backward pass is ``p_t = qx_t + K_t' qu_t + Acl_t' (p_{t+1} + P_{t+1} e_t)``
+    plus the fixed inputs' term (`_fixed_term`): with the stationarity of the free
+    inputs folded in, ``p_{t+1}`` reaches ``p_t`` through ``Acl_t'`` alone, and the
+    feedforward ``k_t`` hangs off that chain.
     """
     T = wu.shape[0]
-    n = A.shape[0]
-    m = B.shape[1]
-    if n == 1 and m == 1:
-        _solve_1(B[0, 0], R2[0, 0], wu, fixed, ufix, P, Huu, Kg, Acl, qx, qu, e, xstart[0],
-                 pv, kv, x, u, lam)  # fmt: skip
-        return
-    v1 = np.empty(n)
-    v2 = np.empty(n)
-    v3 = np.empty(m)
+    w = np.empty(n)
+    pb = np.empty(n)
+    cf = np.empty(n)
     for i in range(n):
         pv[T, i] = qx[T, i]
     for t in range(T - 1, -1, -1):
@@ -239,7 +195,7 @@ def riccati_solve(
             acc = pv[t + 1, i]
             for k in range(n):
                 acc += Pn[i, k] * e[t, k]
-            v1[i] = acc
+            w[i] = acc  # p_{t+1} + P_{t+1} e_t
         k_t = kv[t]
         for i in range(m):
             if fixed[t, i]:
@@ -247,33 +203,19 @@ def riccati_solve(
             else:
                 acc = -qu[t, i]
                 for k in range(n):
-                    acc -= B[k, i] * v1[k]
+                    acc -= B[k, i] * w[k]
                 for j in range(m):
                     if fixed[t, j]:
                         acc -= Huu[t, i, j] * ufix[t, j]
                 k_t[i] = acc
-        chol_solve(Lc[t], k_t, m)
+        ldl_solve(Lc[t], k_t, m)
         if t >= 1:
-            for i in range(n):
-                acc = e[t, i]
-                for k in range(m):
-                    acc += B[i, k] * k_t[k]
-                v2[i] = acc
-            for i in range(n):
-                acc = pv[t + 1, i]
-                for k in range(n):
-                    acc += Pn[i, k] * v2[k]
-                v1[i] = acc
-            for i in range(m):
-                acc = qu[t, i] + wu[t, i] * k_t[i]
-                for k in range(m):
-                    acc += R2[i, k] * k_t[k]
-                v3[i] = acc
+            _fixed_term(B, R2, wu, fixed, ufix, Pn, Kg, Acl, t, pb, cf, n, m)
             for j in range(n):
-                acc = qx[t, j]
+                acc = qx[t, j] + cf[j]
                 for k in range(m):
-                    acc += Kg[t, k, j] * v3[k]
+                    acc += Kg[t, k, j] * qu[t, k]
                 for k in range(n):
-                    acc += Acl[t, k, j] * v1[k]
+                    acc += Acl[t, k, j] * w[k]
                 pv[t, j] = acc
-    _forward(A, B, P, Kg, kv, pv, e, xstart, x, u, lam)
+    _forward(B, P, Kg, Acl, kv, pv, e, xstart, x, u, lam, n, m)

@@ -133,9 +133,9 @@ def result_views(buf: np.ndarray, T: int, n: int, m: int) -> tuple[np.ndarray, .
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _problem(fdata, idata):
+def _problem(fdata, idata, n, m):
     """Views of the packed problem data (the inverse of `pack_problem`)."""
-    T, n, m, p, nc = idata[0], idata[1], idata[2], idata[3], idata[4]
+    T, p, nc = idata[0], idata[3], idata[4]  # n, m: the (compile-time) arguments
     kind = idata[5 : 5 + nc]
     idx = idata[5 + nc : 5 + 2 * nc]
     fixed = c_view(idata[5 + 2 * nc : 5 + 2 * nc + T * m], (T, m)) != 0
@@ -175,7 +175,7 @@ def _screened(x0, S, gain, limit):
 
 
 @njit(cache=True, error_model="numpy")
-def record_active_set(fdata, idata, u, x, lam, zul, zuu, zxl, zxu, nuE, state_i, state_f):
+def record_active_set(fdata, idata, u, x, lam, zul, zuu, zxl, zxu, nuE, state_i, state_f, n, m):
     """Write the active set of a solution into ``(state_i, state_f)``.
 
     Entries at a bound with a positive multiplier are at that bound, zero entries
@@ -184,10 +184,10 @@ def record_active_set(fdata, idata, u, x, lam, zul, zuu, zxl, zxu, nuE, state_i,
     solution's primal and dual scales.
     """
     _A, _B, _C, _Q2, _R2, ulo, uhi, _xl, _xh, kind, idx, sgn, _h, esg, fixed = _problem(
-        fdata, idata
+        fdata, idata, n, m
     )
     E = fdata[0]
-    T, m = u.shape
+    T = u.shape[0]
     xs = max(1.0, E) if math.isfinite(E) else 1.0
     gs = max(1.0, abs(nuE))
     for t in range(T):
@@ -224,20 +224,22 @@ def record_active_set(fdata, idata, u, x, lam, zul, zuu, zxl, zxu, nuE, state_i,
 
 
 @njit(cache=True, error_model="numpy")
-def warm_solve(fdata, idata, x0, S, state_i, state_f, cache, max_rounds, buf):
+def warm_solve(fdata, idata, x0, S, state_i, state_f, cache, max_rounds, buf, n, m):
     """Solve from the stored active set (updated in place); fill ``buf`` (see the layouts).
 
     Returns ``(code, rounds, nuE, kkt, J, violation)``. ``code`` is
     `CODE_OPTIMAL` only if the KKT test accepts the point; `CODE_BAD_INPUT` if
     ``x0`` or ``S`` is not finite or fails the overflow screen of `pack_problem`.
     """
-    A, B, C, Q2, R2, ulo, uhi, xlo, xhi, kind, idx, sgn, h, esg, fixed = _problem(fdata, idata)
-    E, T, n, m, nc = fdata[0], idata[0], idata[1], idata[2], idata[4]
-    c = forcing_term(C, x0, S)
+    A, B, C, Q2, R2, ulo, uhi, xlo, xhi, kind, idx, sgn, h, esg, fixed = _problem(
+        fdata, idata, n, m
+    )
+    E, T, nc = fdata[0], idata[0], idata[4]
+    c = forcing_term(C, x0, S, n, m)
     if c.shape[0] == 0 or not _screened(x0, S, fdata[1], fdata[2]):
         return CODE_BAD_INPUT, 0, 0.0, np.inf, np.inf, np.inf
     has_E = math.isfinite(E)
-    epi = epigraph_entries(esg, fixed, has_E)
+    epi = epigraph_entries(esg, fixed, has_E, n, m)
     ucode = c_view(state_i[: T * m], (T, m))
     gsign = c_view(state_f[: T * m], (T, m))
     xact = state_i[T * m : T * m + nc] != 0
@@ -248,7 +250,7 @@ def warm_solve(fdata, idata, x0, S, state_i, state_f, cache, max_rounds, buf):
     res = active_set_rounds_on(A, B, Q2, R2, c, x0, ulo, uhi, E, has_E, kind, idx, sgn, h, epi,
                                ucode, gsign, xact, state_f[T * m] != 0.0, state_f[T * m + 1],
                                state_f[T * m + 2], max_rounds, np.inf, slots, work,
-                               True)  # fmt: skip
+                               True, n, m)  # fmt: skip
     ok, u, _x, lam, zul, zuu, zxl, zxu, nuE, g, rounds, e_act = res
     state_f[T * m] = 1.0 if e_act else 0.0
     rows = 0
@@ -263,6 +265,6 @@ def warm_solve(fdata, idata, x0, S, state_i, state_f, cache, max_rounds, buf):
         for dst, src in ((blam, lam), (bzxl, zxl), (bzxu, zxu)):
             c_copy(dst, src)
     kkt, obj, viol = certificate(A, B, Q2, R2, c, x0, ulo, uhi, xlo, xhi, E, bu, blam, bzul, bzuu,
-                                 bzxl, bzxu, nuE, bg, bx)  # fmt: skip
+                                 bzxl, bzxu, nuE, bg, bx, n, m)  # fmt: skip
     code = CODE_OPTIMAL if kkt <= KKT_OPTIMAL else CODE_INACCURATE
     return code, rounds, nuE, kkt, obj, viol
