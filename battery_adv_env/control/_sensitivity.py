@@ -111,7 +111,7 @@ def _row_responses(A, B, R2, wu, fixed, gsign, has_E, row_idx, P, Huu, Lc, Kg, A
         else:
             qu[:, :] = 0.0
             qxf[row_idx[r - off]] = 1.0
-        riccati_solve(A, B, R2, wu, fixed, zu, P, Huu, Lc, Kg, Acl, qx, qu, ze, z0, pv, kv,
+        riccati_solve(B, R2, wu, fixed, zu, P, Huu, Lc, Kg, Acl, qx, qu, ze, z0, pv, kv,
                       Xj[r], Uj[r], Lj[r], n, m)  # fmt: skip
         if not (has_E and r == 0):
             qxf[row_idx[r - off]] = 0.0
@@ -184,12 +184,12 @@ def _batched(A, B, C, R2, fixed, P, Lc, Kg, Acl, J, Jx, n, m):
     Riccati back-substitution (only columns at or after the stage are nonzero),
     then forward through the closed loop.
     """
-    kmat = _batched_backward(A, B, C, R2, fixed, P, Lc, Kg, Acl, n, m)
+    kmat = _batched_backward(B, C, R2, fixed, P, Lc, Kg, Acl, n, m)
     _batched_forward(A, B, C, Kg, kmat, J, Jx, n, m)
 
 
 @njit(cache=True, error_model="numpy")
-def _batched_backward(A, B, C, R2, fixed, P, Lc, Kg, Acl, n, m):
+def _batched_backward(B, C, R2, fixed, P, Lc, Kg, Acl, n, m):
     """The feedforward terms ``k_t`` of every right-hand side, shape ``(T m, T p)``."""
     T = fixed.shape[0]
     p = C.shape[1]

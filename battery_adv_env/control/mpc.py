@@ -253,17 +253,13 @@ class MPCController(MPCFallbacks, Controller):
             fast = self._fast_inputs(x0, forecast)
             if fast is not None:
                 out = self._run_kernel(*fast)
-                if out[0] == qp.CODE_OPTIMAL:
-                    if self.warm_start:
-                        self._warm.record(out)
-                    return self._plan_from_kernel(out, "optimal")
                 if out[0] != qp.CODE_BAD_INPUT:
-                    return self._plan_reference(fast[0], fast[1], fallback_from=out)
+                    return self._accept(out, *fast)
         x0, S = self._check_inputs(x0, forecast)
         if self._energy_infeasible:
             return self._least_violation(x0, S, "energy budget below the box's least energy")
         if self.method == "fast":
-            return self._plan_fast(x0, S)
+            return self._accept(self._run_kernel(x0, S), x0, S)
         return self._plan_reference(x0, S, fallback_from=None)
 
     def _fast_inputs(self, x0: Any, forecast: Any) -> tuple[np.ndarray, np.ndarray] | None:
@@ -298,10 +294,11 @@ class MPCController(MPCFallbacks, Controller):
             self._fixed, self._ufixv, 1e-10, max_iter, True, trace, self._opts, n, m,
         )  # fmt: skip
 
-    def _plan_fast(self, x0: np.ndarray, S: np.ndarray) -> Plan:
-        out = self._run_kernel(x0, S)
-        code = out[0]
-        if code == qp.CODE_OPTIMAL:
+    def _accept(self, out: tuple, x0: np.ndarray, S: np.ndarray) -> Plan:
+        """The plan of a fast solve's result: optimal (its active set kept), else the reference."""
+        if out[0] == qp.CODE_OPTIMAL:
+            if self.warm_start:
+                self._warm.record(out)
             return self._plan_from_kernel(out, "optimal")
         return self._plan_reference(x0, S, fallback_from=out)
 

@@ -142,6 +142,18 @@ def test_non_contiguous_and_other_dtypes_take_the_full_path():
     _assert_same_plan(warm.plan(np.array([1.0]), list(S)), cold.plan(1.0, S))
 
 
+def test_a_plan_from_validated_inputs_starts_the_warm_chain():
+    """An int ``x0`` and a list forecast take the full checks; the next plan is warm anyway."""
+    T = 24
+    kw = {"u_min": 10.0, "u_max": 30.0, "energy_budget": 400.0}
+    warm, cold = MPCController(PAPER, T, **kw), MPCController(PAPER, T, warm_start=False, **kw)
+    first, second = _paper_forecasts(T, 2, noise=0.3)
+    assert warm.plan(1, list(first)).info["warm_start"] is False
+    plan = warm.plan(1.0, second)
+    assert plan.info["warm_start"] is True
+    _assert_same_plan(plan, cold.plan(1.0, second))
+
+
 def test_infeasible_state_bounds_after_warm_plans():
     """Unreachable state bounds after warm plans: the cold path's least-violation plan."""
     T = 12

@@ -114,7 +114,7 @@ def _unconstrained(
     T = u.shape[0]
     if not riccati_factor(A, B, Q2, R2, wx, wu, fixed, P, Huu, Lc, Kg, Acl, n, m):
         return failed_result(T, n, m, x0)
-    riccati_solve(A, B, R2, wu, fixed, ufixv, P, Huu, Lc, Kg, Acl, zero_qx, zero_u, c, x0, pv, kv,
+    riccati_solve(B, R2, wu, fixed, ufixv, P, Huu, Lc, Kg, Acl, zero_qx, zero_u, c, x0, pv, kv,
                   x, u, lam, n, m)  # fmt: skip
     zul = np.zeros((T, m))
     zuu = np.zeros((T, m))
@@ -196,7 +196,7 @@ def _measure(A, B, Q2, R2, c, xlo, xhi, E, has_E, kind, idx, sgn, h, esg, epi, f
     ru, rtau, rx, rdyn, rp, _rc = res
     T = u.shape[0]
     nc = kind.shape[0]
-    mu = residuals(A, B, Q2, R2, c, kind, idx, sgn, h, esg, epi, E, has_E,
+    mu = residuals(A, B, Q2, R2, c, kind, idx, sgn, h, esg, epi, has_E,
                    u, x, tau, lam, s, z, ev[0], ev[1], ru, rtau, rx, rdyn, rp, n, m)  # fmt: skip
     rpE = energy_lhs(u, tau, esg, epi, n, m) - E + ev[0] if has_E else 0.0
     gs = max(1.0, ev[1]) if has_E else 1.0

@@ -68,7 +68,7 @@ def newton_direction(
         for i in range(m):
             if epi[t, i]:
                 qu[t, i] -= b[t, i] / a[t, i] * qtau[t, i]
-    riccati_solve(A, B, R2, wu, fixed, ufix, P, Huu, Lc, Kg, Acl, qx, qu, rdyn, xstart, pv, kv, dx,
+    riccati_solve(B, R2, wu, fixed, ufix, P, Huu, Lc, Kg, Acl, qx, qu, rdyn, xstart, pv, kv, dx,
                   du, dlam, n, m)  # fmt: skip
     sigma = 0.0
     if has_E:
@@ -159,7 +159,7 @@ def energy_direction(A, B, R2, fixed, P, Huu, Lc, Kg, Acl, pv, kv, esg, epi, a, 
                 qu[t, i] = -b[t, i] / a[t, i] * wE
             else:
                 qu[t, i] = esg[t, i] * wE
-    riccati_solve(A, B, R2, wu, fixed, zero_u, P, Huu, Lc, Kg, Acl, zero_qx, qu, zero_nT,
+    riccati_solve(B, R2, wu, fixed, zero_u, P, Huu, Lc, Kg, Acl, zero_qx, qu, zero_nT,
                   zero_n, pv, kv, dx1, du1, dlam1, n, m)  # fmt: skip
     den = 1.0
     for t in range(T):
@@ -183,7 +183,7 @@ def energy_lhs(u, tau, esg, epi, n, m):
 
 
 @njit(cache=True, error_model="numpy")
-def residuals(A, B, Q2, R2, c, kind, idx, sgn, h, esg, epi, E, has_E,
+def residuals(A, B, Q2, R2, c, kind, idx, sgn, h, esg, epi, has_E,
                u, x, tau, lam, s, z, sE, zE, ru, rtau, rx, rdyn, rp, n, m):  # fmt: skip
     """Fill the dual, dynamics and primal residuals; return the mean complementarity."""
     T = u.shape[0]

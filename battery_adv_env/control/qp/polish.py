@@ -54,7 +54,7 @@ def _coupling_solves(A, B, R2, wu, fixed, fac, gsign, has_row_E, row_idx, coup, 
             c_fill(qu, 0.0)
             qxf[row_idx[r - off]] = 1.0
         riccati_solve(
-            A, B, R2, wu, fixed, zero_u, P, Huu, Lc, Kg, Acl, qx, qu, zero_e, zero_x, pv, kv,
+            B, R2, wu, fixed, zero_u, P, Huu, Lc, Kg, Acl, qx, qu, zero_e, zero_x, pv, kv,
             Xj[r], Uj[r], Lj[r],
          n, m)  # fmt: skip
         if r >= off:
@@ -216,7 +216,7 @@ def polish_on(A, B, Q2, R2, c, x0, ulo, uhi, E, ucode, gsign, energy_row, row_id
     nuE = 0.0
     if not factored and not riccati_factor(A, B, Q2, R2, zx, zu, fixed, P, Huu, Lc, Kg, Acl, n, m):
         return (False, u, x, lam, zul, zuu, zxl, zxu, nuE, g)
-    riccati_solve(A, B, R2, zu, fixed, ufix, P, Huu, Lc, Kg, Acl, zx, zu, c, x0, pv, kv, x, u,
+    riccati_solve(B, R2, zu, fixed, ufix, P, Huu, Lc, Kg, Acl, zx, zu, c, x0, pv, kv, x, u,
                   lam, n, m)  # fmt: skip
     has_row_E, dE = _energy_rhs(E, energy_row, fixed, ufix, n, m)
     if row_idx.shape[0] + (1 if has_row_E else 0) > 0:

@@ -171,7 +171,7 @@ def _fixed_term(B, R2, wu, fixed, ufix, Pn, Kg, Acl, t, pb, cf, n, m):
 
 @njit(cache=True, error_model="numpy")
 def riccati_solve(
-    A, B, R2, wu, fixed, ufix, P, Huu, Lc, Kg, Acl, qx, qu, e, xstart, pv, kv, x, u, lam, n, m
+    B, R2, wu, fixed, ufix, P, Huu, Lc, Kg, Acl, qx, qu, e, xstart, pv, kv, x, u, lam, n, m
 ):
     """Back-substitution and forward pass for one right-hand side (after `riccati_factor`).
 
