@@ -18,7 +18,7 @@ install: $(VENV)/.installed
 
 # torch==2.13.0 first (the CPU wheel on disk), then the package with every extra the tests need;
 # then the numba MPC kernels are compiled ahead of time into their on-disk cache, so the first plan()
-# of every later process loads them (about 0.5 s) instead of compiling them (about a minute).
+# of every later process loads them (well under a second) instead of compiling them (4 to 9 minutes).
 $(VENV)/.installed: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
@@ -35,7 +35,7 @@ readme: install
 	$(BIN)/battery-adv reproduce --out docs/results --readme README.md
 	$(BIN)/battery-adv bench --readme README.md > docs/results/bench.md
 
-# The numba MPC kernels compile once (about a minute on a fresh machine) and are cached on disk.
+# The numba MPC kernels compile once (4 to 9 minutes on a fresh 2-core machine) and are cached on disk.
 warmup: install
 	$(BIN)/python -c "from battery_adv_env.control.mpc import warm_up; print(f'MPC kernels ready in {warm_up():.1f} s')"
 
