@@ -30,8 +30,8 @@ def _solve_one(i, prob, X0, S, out_i, out_f, U, X, LAM, ZUL, ZUU, ZXL, ZXU, G, n
      opts) = prob  # fmt: skip
     res = solve_mpc(
         A, B, C, Q2, R2, ulo, uhi, xlo, xhi, E, X0[i], S[i], kind, idx, sgn, h, esg, fixed,
-        ufixv, 1e-10, 60, True, trace, opts,
-     n, m)  # fmt: skip
+        ufixv, 1e-10, 60, True, trace, opts, n, m,
+    )  # fmt: skip
     out_i[i, 0] = res[0]
     out_i[i, 1] = res[1]
     out_i[i, 2] = 1 if res[12] else 0

@@ -63,8 +63,8 @@ def warm_solve(A, B, C, Q2, R2, ulo, uhi, xlo, xhi, X0, S, ucodes, tol, rounds, 
         if res[0]:
             kkt = kkt_measure(
                 A, B, Q2, R2, c, X0[k], ulo, uhi, xlo, xhi, np.inf, res[1], res[3], res[4],
-                res[5], res[6], res[7], 0.0, res[9], x,
-             n, m)  # fmt: skip
+                res[5], res[6], res[7], 0.0, res[9], x, n, m,
+            )  # fmt: skip
             if kkt <= tol:
                 ok[k] = True
                 U[k] = res[1]

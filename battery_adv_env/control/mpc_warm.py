@@ -132,8 +132,7 @@ class WarmStart:
         T, m = kernel_args[5].shape
         n, p = kernel_args[2].shape
         self._dims = (T, n, m)
-        self._nm = (n, m)
-        self._scalar = (n, m) == (1, 1)  # entry points of `qp.dims` (dispatchers are not kept)
+        self._nm = (n, m)  # `qp.kernels_for` picks the entry points (dispatchers are not kept)
         self._size = qp.result_size(T, n, m)
         self._shape = (T, p)
         self._flat = (T,) if p == 1 else (T, p)  # a 1-D forecast is accepted when p == 1
@@ -170,8 +169,7 @@ class WarmStart:
             return None
         buf = np.empty(self._size)
         S = forecast if forecast.ndim == 2 else forecast.reshape(self._shape)
-        solve = qp.warm_solve_1 if self._scalar else qp.warm_solve
-        code, rounds, nuE, kkt, obj, viol = solve(
+        code, rounds, nuE, kkt, obj, viol = qp.kernels_for(*self._nm).warm_solve(
             self._fdata, self._idata, x0v, S, *self._state, WARM_ROUNDS, buf, *self._nm
         )
         if code == qp.CODE_BAD_INPUT:

@@ -155,8 +155,8 @@ def _start(A, B, Q2, R2, c, x0, E, has_E, kind, idx, sgn, h, esg, epi, fixed, uf
         A, B, R2, fixed, ufixv, P, Huu, Lc, Kg, Acl, pv, kv,
         kind, idx, sgn, s, z, rp, rc, ev[0], ev[1], ev[2], rpE, 0.0, has_E, esg, epi, a, b, wu,
         ru, rtau, rx, c, x0, du1, ev[3],
-        qx, qu, qtau, u, x, lam, tau, dx1, dlam1,
-     n, m)  # fmt: skip
+        qx, qu, qtau, u, x, lam, tau, dx1, dlam1, n, m,
+    )  # fmt: skip
     xs0 = 1.0
     for j in range(nc):
         xs0 = max(xs0, abs(h[j]))
@@ -239,8 +239,8 @@ def _direction(A, B, R2, fixed, kind, idx, sgn, esg, epi, has_E, fac, it, res, d
         A, B, R2, fixed, zero_u, P, Huu, Lc, Kg, Acl, pv, kv,
         kind, idx, sgn, s, z, rp, rc, ev[0], ev[1], ev[2], rpE, rcE, has_E, esg, epi, a, b, wu,
         ru, rtau, rx, rdyn, zero_n, du1, ev[3],
-        qx, qu, qtau, du, dx, dlam, dtau, dx1, dlam1,
-     n, m)  # fmt: skip
+        qx, qu, qtau, du, dx, dlam, dtau, dx1, dlam1, n, m,
+    )  # fmt: skip
     slack_directions(kind, idx, sgn, s, z, rp, rc, c_flat(du), c_flat(dx),
                      c_flat(dtau), ds, dz)  # fmt: skip
     dsE = -rpE - sigma

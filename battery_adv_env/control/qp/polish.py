@@ -55,8 +55,8 @@ def _coupling_solves(A, B, R2, wu, fixed, fac, gsign, has_row_E, row_idx, coup, 
             qxf[row_idx[r - off]] = 1.0
         riccati_solve(
             B, R2, wu, fixed, zero_u, P, Huu, Lc, Kg, Acl, qx, qu, zero_e, zero_x, pv, kv,
-            Xj[r], Uj[r], Lj[r],
-         n, m)  # fmt: skip
+            Xj[r], Uj[r], Lj[r], n, m,
+        )  # fmt: skip
         if r >= off:
             qxf[row_idx[r - off]] = 0.0
 
