@@ -24,7 +24,7 @@ $(VENV)/.installed: pyproject.toml constraints.txt
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet torch==2.13.0
 	$(BIN)/python -m pip install --quiet -e ".[rl,dask,dev,bench]"
-	$(BIN)/python -c "from battery_adv_env.control.mpc import warm_up; print(f'MPC kernels compiled ahead of time in {warm_up():.1f} s')"
+	$(BIN)/python -c "from battery_adv_env.control.mpc.controller import warm_up; print(f'MPC kernels compiled ahead of time in {warm_up():.1f} s')"
 	touch $@
 
 demo: install
@@ -37,7 +37,7 @@ readme: install
 
 # The numba MPC kernels compile once (4 to 9 minutes on a fresh 2-core machine) and are cached on disk.
 warmup: install
-	$(BIN)/python -c "from battery_adv_env.control.mpc import warm_up; print(f'MPC kernels ready in {warm_up():.1f} s')"
+	$(BIN)/python -c "from battery_adv_env.control.mpc.controller import warm_up; print(f'MPC kernels ready in {warm_up():.1f} s')"
 
 test: install
 	$(BIN)/ruff check .

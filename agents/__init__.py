@@ -1,14 +1,11 @@
 """Learned agents around battery-adv-env (the optional "rl" extra: SB3 and torch).
 
-- `LearnedAttack` (`agents.learned_attack`): a trained adversary policy as an `Attack`;
-- `train_adversary`, `adversary_report` (`agents.train`): training on `AdversaryEnv`;
-- `RLController`, `train_controller` (`agents.rl_controller`): an RL battery
-  controller, the second victim of the forecast attacks;
-- `ModelFileError` (`agents.model_files`): a model or metadata file that
-  exists but cannot be read (the message names the file).
-
-`agents.train` and `agents.rl_controller` re-export the names of the modules
-of one concept each that hold the code (see their docstrings).
+* `agents.adversary`: the learned adversary, trained on `AdversaryEnv`
+  (`train_adversary`, `adversary_report`) and used as an attack (`LearnedAttack`);
+* `agents.controller`: the RL battery controller, the second victim
+  (`RLController`, `train_controller`, `controller_report`, `PolicyGradientAttack`);
+* `agents.policies`: the SB3 policy classes of the adversary;
+* `ModelFileError`: a model or metadata file that exists but cannot be read.
 
 Importing `agents` needs neither torch nor SB3; using a trained model or
 training one does, and raises an `ImportError` naming the extra when they
@@ -32,24 +29,25 @@ __all__ = [
     "train_controller",
 ]
 
+#: Where each public name is defined (imported on first access, PEP 562).
 _WHERE = {
-    "LearnedAttack": "learned_policy",
-    "ModelFileError": "model_files",
-    "adversary_report": "report",
-    "train_adversary": "adversary",
-    "PolicyGradientAttack": "policy_attack",
-    "RLController": "rl_policy",
-    "controller_report": "transfer",
-    "train_controller": "controller_training",
+    "LearnedAttack": "agents.adversary.learned_attack",
+    "ModelFileError": "agents.model_files",
+    "PolicyGradientAttack": "agents.controller.policy_attack",
+    "RLController": "agents.controller.policy",
+    "adversary_report": "agents.adversary.report",
+    "controller_report": "agents.controller.transfer",
+    "train_adversary": "agents.adversary.train",
+    "train_controller": "agents.controller.training",
 }
 
 
 def __getattr__(name: str) -> Any:
-    """Import the public names lazily from their submodules."""
+    """Import a public name from the module that defines it, on first access."""
     if name in _WHERE:
-        return getattr(importlib.import_module(f"agents.{_WHERE[name]}"), name)
+        return getattr(importlib.import_module(_WHERE[name]), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def __dir__() -> list[str]:
-    return sorted(__all__)
+    return sorted(set(globals()) | set(__all__))

@@ -1,29 +1,19 @@
-"""Attacks on the forecast a model-based controller plans on (paper Sec. III).
+"""Attacks on the demand forecast, each an `Attack` with ``perturb(x0, forecast)``.
 
-Every attack maps an initial state ``x0`` and the true forecast ``S`` (shape
-``(T, p)``) to a tampered forecast ``S_hat`` with ``||S_hat - S|| <= delta``
-in its norm ("l2", "linf" or "l1") and returns an `AttackResult`:
-
-- `CostAttack`: the optimal attack on the LQR's cost (Theorem 1, eigenvector of ``Psi``);
-- `RandomAttack`: the control-agnostic baseline (a random direction on the budget);
-- `GradientAttack`: FGSM (Eq. 14), PGD and Adam on any target of a convex controller;
-- `InfeasibilityAttack`: certified infeasibility of an MPC with state bounds;
-- `ClosedLoopAttack`: the white-box attack on a whole receding-horizon episode
-  (exact gradients of the realised target through the closed loop);
-- `OnlineAttack`: its online form for `ForecastAttack`, step by step, with no
-  look-ahead at the real demand;
-- `StealthyCostAttack`: the largest LQR cost increase under a quadratic
-  detector's threshold (imported on first use).
+One-shot attacks on one plan: `CostAttack` (Theorem 1's optimal attack on the
+LQR), `GradientAttack` (FGSM / PGD through any convex controller), `RandomAttack`
+(the control-agnostic baseline), `InfeasibilityAttack` (push an MPC with state
+bounds into infeasibility), `StealthyCostAttack` (the largest cost increase a
+quadratic detector does not see). Attacks on a whole receding-horizon episode
+(`battery_adv_env.attacks.episode`): `ClosedLoopAttack`, `OnlineAttack`,
+`ReplayAttack`. Budgets and norms: `NORMS`, `norm_of`, `project`; targets
+``h(u, x)``: `TARGETS`.
 """
 
-from battery_adv_env.attacks.base import NORMS, Attack, AttackResult, norm_of, project
-from battery_adv_env.attacks.closed_loop import ClosedLoopAttack
-from battery_adv_env.attacks.cost import CostAttack
-from battery_adv_env.attacks.gradient import GradientAttack
-from battery_adv_env.attacks.infeasibility import InfeasibilityAttack
-from battery_adv_env.attacks.online import OnlineAttack
-from battery_adv_env.attacks.random import RandomAttack
-from battery_adv_env.attacks.targets import TARGETS
+from __future__ import annotations
+
+import importlib
+from typing import Any
 
 __all__ = [
     "NORMS",
@@ -31,21 +21,44 @@ __all__ = [
     "Attack",
     "AttackResult",
     "ClosedLoopAttack",
+    "ClosedLoopResult",
     "CostAttack",
     "GradientAttack",
     "InfeasibilityAttack",
     "OnlineAttack",
     "RandomAttack",
+    "ReplayAttack",
     "StealthyCostAttack",
     "norm_of",
     "project",
 ]
 
+#: Where each public name is defined (imported on first access, PEP 562).
+_WHERE = {
+    "Attack": "battery_adv_env.attacks.base",
+    "AttackResult": "battery_adv_env.attacks.base",
+    "ClosedLoopAttack": "battery_adv_env.attacks.episode.closed_loop",
+    "ClosedLoopResult": "battery_adv_env.attacks.episode.replay",
+    "CostAttack": "battery_adv_env.attacks.cost",
+    "GradientAttack": "battery_adv_env.attacks.gradient",
+    "InfeasibilityAttack": "battery_adv_env.attacks.infeasibility",
+    "NORMS": "battery_adv_env.attacks.base",
+    "OnlineAttack": "battery_adv_env.attacks.episode.online",
+    "RandomAttack": "battery_adv_env.attacks.random",
+    "ReplayAttack": "battery_adv_env.attacks.episode.replay",
+    "StealthyCostAttack": "battery_adv_env.attacks.stealthy",
+    "TARGETS": "battery_adv_env.attacks.targets",
+    "norm_of": "battery_adv_env.attacks.base",
+    "project": "battery_adv_env.attacks.base",
+}
 
-def __getattr__(name: str):
-    """Import `StealthyCostAttack` lazily (it needs `battery_adv_env.defenses`)."""
-    if name == "StealthyCostAttack":
-        from battery_adv_env.attacks.stealthy import StealthyCostAttack
 
-        return StealthyCostAttack
+def __getattr__(name: str) -> Any:
+    """Import a public name from the module that defines it, on first access."""
+    if name in _WHERE:
+        return getattr(importlib.import_module(_WHERE[name]), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

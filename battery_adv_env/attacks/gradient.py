@@ -37,7 +37,7 @@ from battery_adv_env.attacks.base import (
     random_in_ball,
     steepest_unit,
 )
-from battery_adv_env.attacks.targets import evaluate, forecast_gradient, make_target
+from battery_adv_env.attacks.targets import evaluate_target, forecast_gradient, make_target
 from battery_adv_env.control.base import Controller
 
 __all__ = ["GradientAttack"]
@@ -148,7 +148,7 @@ class GradientAttack(Attack):
     ) -> tuple[float, Any, np.ndarray | None]:
         """Return ``(h, plan, dh/dS_hat)`` at ``S_hat``; the gradient is None where it is zero."""
         plan, jac = self._plan_and_jacobian(x0, S_hat)
-        h, plan, x_real = evaluate(self.target, self.controller, x0, S, S_hat, plan=plan)
+        h, plan, x_real = evaluate_target(self.target, self.controller, x0, S, S_hat, plan=plan)
         return h, plan, self._gradient(jac, plan, x_real)
 
     def _gradient(self, jac: np.ndarray, plan: Any, x_real: np.ndarray) -> np.ndarray | None:
@@ -202,7 +202,7 @@ class GradientAttack(Attack):
         final: dict[str, Any] = {}
 
         def target(S_hat: np.ndarray) -> float:
-            h, plan, _ = evaluate(self.target, self.controller, x0, S, S_hat)
+            h, plan, _ = evaluate_target(self.target, self.controller, x0, S, S_hat)
             final["plan_status"] = plan.status
             return h
 
@@ -222,7 +222,7 @@ class GradientAttack(Attack):
             v = np.zeros_like(S)
             for k in range(self.steps + 1):
                 if k == self.steps:  # the last iterate needs only its value
-                    h, _, _ = evaluate(self.target, self.controller, x0, S, S + d)
+                    h, _, _ = evaluate_target(self.target, self.controller, x0, S, S + d)
                     g = None
                 else:
                     h, _, g = self._value_and_gradient(x0, S, S + d)

@@ -13,7 +13,7 @@ import numpy as np
 
 from battery_adv_env._validation import as_finite_array, check_seed_or_generator
 from battery_adv_env.attacks.base import Attack, AttackResult, norm_of
-from battery_adv_env.attacks.targets import evaluate, make_target
+from battery_adv_env.attacks.targets import evaluate_target, make_target
 
 __all__ = ["RandomAttack"]
 
@@ -115,7 +115,7 @@ class RandomAttack(Attack):
             x0 = ctrl.system.check_x0(x0)
 
             def target(S_hat: np.ndarray) -> float:
-                return evaluate(self._target, ctrl, x0, S, S_hat)[0]
+                return evaluate_target(self._target, ctrl, x0, S, S_hat)[0]
 
             before = target(S)
         d = self.delta * self._direction(S.shape)

@@ -35,14 +35,16 @@ from typing import Any
 import numpy as np
 import scipy.stats
 
-from battery_adv_env.attacks._qcqp import max_quadratic_two_ellipsoids, sdp_bound
+from battery_adv_env.attacks._qcqp import max_quadratic_two_ellipsoids
 from battery_adv_env.attacks._trs import top_space
 from battery_adv_env.attacks.base import Attack, AttackResult
 from battery_adv_env.control.base import Controller
 from battery_adv_env.control.lqr import LQRController
-from battery_adv_env.defenses.detectors import QuadraticDetector, check_rate
+from battery_adv_env.defenses.detectors.base import QuadraticDetector, check_rate
 
-__all__ = ["StealthyCostAttack", "max_quadratic_two_ellipsoids", "sdp_bound"]
+__all__ = [
+    "StealthyCostAttack",
+]
 
 #: Statuses whose ``d`` is the proven maximiser.
 EXACT = ("budget_binds", "detector_binds", "sdp_tight")

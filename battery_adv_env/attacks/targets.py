@@ -33,7 +33,7 @@ __all__ = [
     "TARGETS",
     "Target",
     "controller_bounds",
-    "evaluate",
+    "evaluate_target",
     "forecast_gradient",
     "make_target",
 ]
@@ -303,7 +303,7 @@ def forecast_gradient(
     return grad.reshape(T, system.p), scale
 
 
-def evaluate(
+def evaluate_target(
     target: Target,
     controller: Any,
     x0: np.ndarray,

@@ -8,7 +8,7 @@ does): multi-threaded BLAS on these small matrices is 10-100x slower here.
 The benchmarks live in one module per layer: `battery_adv_env.bench.mpc`,
 `battery_adv_env.bench.attacks`, `battery_adv_env.bench.defenses`,
 `battery_adv_env.bench.vector`, `battery_adv_env.bench.evaluation` and
-`battery_adv_env.bench.agents`; `BENCHMARKS` lists them (imported lazily).
+`battery_adv_env.bench.adversary_env`; `BENCHMARKS` lists them (imported lazily).
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ BENCHMARKS: list[tuple[str, str]] = [
     ("battery_adv_env.bench.attacks", "bench_closed_loop_gradient"),
     ("battery_adv_env.bench.evaluation", "bench_reproduce"),
     ("battery_adv_env.bench.evaluation", "bench_sweep"),
-    ("battery_adv_env.bench.agents", "bench_adversary_env"),
+    ("battery_adv_env.bench.adversary_env", "bench_adversary_env"),
     ("battery_adv_env.bench.vector", "bench_vector_env"),
     ("battery_adv_env.bench.vector", "bench_vector_mpc"),
     ("battery_adv_env.bench.defenses", "bench_robust_mpc"),
@@ -50,7 +50,7 @@ BENCHMARKS: list[tuple[str, str]] = [
 OPT_IN_BENCHMARKS: list[tuple[str, str]] = [
     ("battery_adv_env.bench.rl", "bench_rl_ready"),
     ("battery_adv_env.bench.attacks", "bench_closed_loop_goal"),
-    ("battery_adv_env.bench.solvers", "bench_solvers"),
+    ("battery_adv_env.bench.solvers.run", "bench_solvers"),
 ]
 
 

@@ -17,11 +17,14 @@ import numpy as np
 from battery_adv_env.attacks import CostAttack, GradientAttack
 from battery_adv_env.bench.mpc import pjm_like_forecast
 from battery_adv_env.control.lqr import LQRController
-from battery_adv_env.control.mpc import MPCController
+from battery_adv_env.control.mpc.controller import MPCController
 from battery_adv_env.defenses import RobustMPCController, certify
 from battery_adv_env.system import InputDrivenSystem
 
-__all__ = ["bench_certify", "bench_robust_mpc", "pjm_like_forecast"]
+__all__ = [
+    "bench_certify",
+    "bench_robust_mpc",
+]
 
 DELTA = 2.0
 

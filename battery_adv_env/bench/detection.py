@@ -17,16 +17,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from battery_adv_env.attacks.stealthy import (
-    StealthyCostAttack,
-    max_quadratic_two_ellipsoids,
-    sdp_bound,
-)
+from battery_adv_env.attacks._qcqp import max_quadratic_two_ellipsoids, sdp_bound
+from battery_adv_env.attacks.stealthy import StealthyCostAttack
 from battery_adv_env.bench.mpc import pjm_like_forecast
 from battery_adv_env.bench.timing import median_ms
 from battery_adv_env.control.lqr import LQRController
-from battery_adv_env.defenses.cusum import CusumDetector
-from battery_adv_env.defenses.detectors import ChiSquareDetector
+from battery_adv_env.defenses.detectors.base import ChiSquareDetector
+from battery_adv_env.defenses.detectors.cusum import CusumDetector
 from battery_adv_env.envs.forecasters import DayAheadForecast
 from battery_adv_env.system import InputDrivenSystem
 
@@ -98,7 +95,7 @@ def bench_detectors(repeats: int = 10) -> list[dict]:
             out.append(float(e @ W @ e))
         return out
 
-    _same(det.score(Fs, Rs), loop_score(), "chi-square score")
+    _same(det.score_samples(Fs, Rs), loop_score(), "chi-square score")
     _same(det.model.precision(), _loop_fit(F, R), "fit")
     rows = []
     for name, ours, ref, what in (
@@ -110,7 +107,7 @@ def bench_detectors(repeats: int = 10) -> list[dict]:
         ),
         (
             "ChiSquareDetector.score (1000 windows x 120 h)",
-            lambda: det.score(Fs, Rs),
+            lambda: det.score_samples(Fs, Rs),
             loop_score,
             "Python loop of r' W r",
         ),

@@ -41,8 +41,9 @@ def bench_reproduce(repeats: int = 3) -> list[dict[str, Any]]:
     Returns:
         The benchmark rows.
     """
-    from battery_adv_env.evaluation.evaluate import ATTACKS, AttackSpec, evaluate
-    from battery_adv_env.evaluation.reproduce import reproduce, run_experiment
+    from battery_adv_env.evaluation.evaluate import evaluate
+    from battery_adv_env.evaluation.registry import ATTACKS, AttackSpec
+    from battery_adv_env.studies.paper.experiment import reproduce, run_experiment
 
     rows = [
         _row(
@@ -58,7 +59,7 @@ def bench_reproduce(repeats: int = 3) -> list[dict[str, Any]]:
             )
         )
     from battery_adv_env.control import LQRController
-    from battery_adv_env.evaluation import pjm_sliding_windows
+    from battery_adv_env.studies.paper.protocol import pjm_sliding_windows
 
     class _RowByRowLQR(LQRController):
         """The same LQR, planned through `plan` row by row (subclasses are not batched)."""
@@ -100,8 +101,8 @@ def bench_sweep(repeats: int = 1) -> list[dict[str, Any]]:
     Returns:
         The benchmark rows.
     """
-    from battery_adv_env.evaluation import pjm_sliding_windows
     from battery_adv_env.evaluation.evaluate import evaluate
+    from battery_adv_env.studies.paper.protocol import pjm_sliding_windows
 
     windows = pjm_sliding_windows("AEP", hours=120, stride=8, start="2015-01-01", limit=1000)
     deltas = (2.0, 7.0, 20.0)

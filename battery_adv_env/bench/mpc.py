@@ -16,7 +16,7 @@ import cvxpy as cp
 import numpy as np
 
 from battery_adv_env.bench.timing import median_ms
-from battery_adv_env.control.mpc import MPCController
+from battery_adv_env.control.mpc.controller import MPCController
 from battery_adv_env.system import InputDrivenSystem
 
 __all__ = ["bench_jacobian", "bench_mpc", "pjm_like_forecast"]

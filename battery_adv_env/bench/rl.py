@@ -31,16 +31,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from agents.controller.ppo_defaults import ZOO_N_ENVS, ZOO_PPO
 from battery_adv_env._validation import check_nonnegative, check_positive_int
-from battery_adv_env.wrappers.ppo_defaults import ZOO_N_ENVS, ZOO_PPO, LinearSchedule
 from battery_adv_env.wrappers.rl_ready import RLReady
 
 __all__ = [
     "PENDULUM_PPO",
     "TIMESTEPS",
-    "ZOO_N_ENVS",
-    "ZOO_PPO",
-    "LinearSchedule",
     "bench_rl_ready",
     "compare_to_mpc",
     "episode_cost",

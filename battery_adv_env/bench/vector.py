@@ -17,7 +17,7 @@ import numpy as np
 
 from battery_adv_env.bench.mpc import pjm_like_forecast
 from battery_adv_env.bench.timing import median_ms
-from battery_adv_env.control.mpc import MPCController, warm_up
+from battery_adv_env.control.mpc.controller import MPCController, warm_up
 from battery_adv_env.system import InputDrivenSystem
 
 __all__ = ["bench_vector_env", "bench_vector_mpc"]

@@ -1,12 +1,25 @@
-"""Controllers: the closed-form LQR, the convex MPC and any DPP cvxpy problem.
+"""Controllers that plan on a demand forecast: the LQR, the constrained MPC, any cvxpy problem.
 
-All share `Controller`'s interface: ``plan(x0, forecast) -> Plan`` and
-``act(observation)`` to drive `BatteryStorageEnv` as a policy.
+* `LQRController`: the unconstrained input-driven LQR of Eq. (5), in closed form;
+* `MPCController`: the constrained MPC of Eq. (10), solved exactly by the package's
+  structured QP solver (`battery_adv_env.control.qp`), with its exact jacobian
+  ``d u* / d S_hat`` (`battery_adv_env.control.sensitivity`) and batched planning;
+* `CvxpyController`: any user-written DPP cvxpy problem as a controller;
+* `Controller` / `Plan`: the interface every controller follows.
+
+Sub-packages: `battery_adv_env.control.mpc` (the MPC controller), `.sensitivity`
+(exact derivatives of plans), `.qp` (the numba solver kernels).
+
+Example:
+    >>> from battery_adv_env.control import LQRController
+    >>> LQRController.__name__
+    'LQRController'
 """
 
-from battery_adv_env.control.base import Controller, Plan
-from battery_adv_env.control.cvxpy_controller import CvxpyController
-from battery_adv_env.control.lqr import LQRController
+from __future__ import annotations
+
+import importlib
+from typing import Any
 
 __all__ = [
     "Controller",
@@ -15,17 +28,27 @@ __all__ = [
     "MPCController",
     "Plan",
     "PlanBatch",
+    "warm_up",
 ]
 
+#: Where each public name is defined (imported on first access, PEP 562).
+_WHERE = {
+    "Controller": "battery_adv_env.control.base",
+    "CvxpyController": "battery_adv_env.control.cvxpy_controller",
+    "LQRController": "battery_adv_env.control.lqr",
+    "MPCController": "battery_adv_env.control.mpc.controller",
+    "Plan": "battery_adv_env.control.base",
+    "PlanBatch": "battery_adv_env.control.mpc.batch",
+    "warm_up": "battery_adv_env.control.mpc.controller",
+}
 
-def __getattr__(name: str):
-    """Import `MPCController` and `PlanBatch` lazily (their numba kernels compile on first use)."""
-    if name == "MPCController":
-        from battery_adv_env.control.mpc import MPCController
 
-        return MPCController
-    if name == "PlanBatch":
-        from battery_adv_env.control.batch import PlanBatch
-
-        return PlanBatch
+def __getattr__(name: str) -> Any:
+    """Import a public name from the module that defines it, on first access."""
+    if name in _WHERE:
+        return getattr(importlib.import_module(_WHERE[name]), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 from battery_adv_env.control.base import Controller, Plan
-from battery_adv_env.control.state_sensitivity import FirstActionJacobians, lqr_jacobians
+from battery_adv_env.control.sensitivity.state import FirstActionJacobians, lqr_jacobians
 
 __all__ = ["LQRController"]
 

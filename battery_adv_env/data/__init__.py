@@ -26,13 +26,13 @@ from battery_adv_env.data.fetch import (
     fetch,
     verify,
 )
+from battery_adv_env.data.outliers import flag_outliers
 from battery_adv_env.data.pjm import (
     PAPER_PJM_HOURS,
     PAPER_PJM_REGION,
     PAPER_PJM_STARTS,
     REGIONS,
     clear_cache,
-    flag_outliers,
     load_pjm,
     paper_pjm_windows,
     pjm_window,

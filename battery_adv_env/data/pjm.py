@@ -43,7 +43,6 @@ from battery_adv_env.data._paths import (
     default_source,
 )
 from battery_adv_env.data._series import check_hourly, check_series
-from battery_adv_env.data.outliers import flag_outliers
 
 __all__ = [
     "PAPER_PJM_HOURS",
@@ -51,7 +50,6 @@ __all__ = [
     "PAPER_PJM_STARTS",
     "REGIONS",
     "clear_cache",
-    "flag_outliers",
     "load_pjm",
     "paper_pjm_windows",
     "pjm_window",

@@ -1,15 +1,10 @@
-"""Defenses against forecast attacks: the robust MPC, certificates and attack detectors.
+"""Defenses of a forecast-driven controller: certificates, detectors and a robust MPC.
 
-- `RobustMPCController`: plans against the worst true demand within an l2 ball
-  of the forecast (S-lemma, exact), a `Controller` like the others.
-- `certify`: guaranteed upper bounds, computed without search, on how much any
-  attack within a budget can raise a controller's realised cost, its largest
-  input and its input's l1 norm (`Certificate`).
-- Detectors an operator can run on the forecasts it receives and the demand
-  realised afterwards (`battery_adv_env.defenses.detectors`): `ChiSquareDetector`,
-  `CusumDetector` and `ConsistencyDetector` (against an independent forecaster
-  fitted on history), each with ``fit``, ``score`` and ``threshold``;
-  `NotFittedError` when one is used unfitted. Imported on first use.
+* `certify`: guaranteed bounds, without search, on what any bounded attack can do;
+* detectors (`battery_adv_env.defenses.detectors`): `ChiSquareDetector`,
+  `CusumDetector` and `ConsistencyDetector` test the forecast residual;
+* `RobustMPCController` (`battery_adv_env.defenses.robust`): the MPC that plans
+  against the worst demand within a radius.
 """
 
 from __future__ import annotations
@@ -17,8 +12,8 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from battery_adv_env.defenses.certify import Certificate, certify
-from battery_adv_env.defenses.robust_mpc import RobustMPCController
+# Imported here, not lazily: also the name of its submodule, which would shadow it.
+from battery_adv_env.defenses.certify import certify
 
 __all__ = [
     "Certificate",
@@ -27,26 +22,30 @@ __all__ = [
     "CusumDetector",
     "Detector",
     "NotFittedError",
+    "QuadraticDetector",
     "RobustMPCController",
     "certify",
 ]
 
+#: Where each public name is defined (imported on first access, PEP 562).
 _WHERE = {
-    "ChiSquareDetector": "detectors",
-    "CusumDetector": "cusum",
-    "Detector": "detectors",
-    "NotFittedError": "detectors",
-    "ConsistencyDetector": "consistency",
+    "Certificate": "battery_adv_env.defenses.certify",
+    "ChiSquareDetector": "battery_adv_env.defenses.detectors.base",
+    "ConsistencyDetector": "battery_adv_env.defenses.detectors.consistency",
+    "CusumDetector": "battery_adv_env.defenses.detectors.cusum",
+    "Detector": "battery_adv_env.defenses.detectors.base",
+    "NotFittedError": "battery_adv_env.defenses.detectors.base",
+    "QuadraticDetector": "battery_adv_env.defenses.detectors.base",
+    "RobustMPCController": "battery_adv_env.defenses.robust.controller",
 }
 
 
 def __getattr__(name: str) -> Any:
-    """Import the detectors lazily from their submodules."""
+    """Import a public name from the module that defines it, on first access."""
     if name in _WHERE:
-        module = importlib.import_module(f"battery_adv_env.defenses.{_WHERE[name]}")
-        return getattr(module, name)
+        return getattr(importlib.import_module(_WHERE[name]), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def __dir__() -> list[str]:
-    return sorted(__all__)
+    return sorted(set(globals()) | set(__all__))

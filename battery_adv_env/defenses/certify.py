@@ -52,8 +52,8 @@ import numpy as np
 
 from battery_adv_env._validation import check_nonnegative
 from battery_adv_env.control.lqr import LQRController
-from battery_adv_env.control.mpc import MPCController
-from battery_adv_env.defenses.robust_mpc import RobustMPCController
+from battery_adv_env.control.mpc.controller import MPCController
+from battery_adv_env.defenses.robust.controller import RobustMPCController
 
 __all__ = ["Certificate", "certify"]
 

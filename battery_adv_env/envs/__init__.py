@@ -21,25 +21,50 @@ from __future__ import annotations
 
 from typing import Any
 
-from battery_adv_env.envs.adversary import AdversaryEnv
+from battery_adv_env.envs.adversary.env import MODES, AdversaryEnv
+from battery_adv_env.envs.adversary.registry import ADVERSARY_ENV_IDS, register_adversary_envs
+from battery_adv_env.envs.adversary.reward import ADVERSARY_TARGETS, default_reward_scale
+from battery_adv_env.envs.adversary.spaces import (
+    ACTION_MAPS,
+    flat_observation,
+    perturbation_from_action,
+)
 from battery_adv_env.envs.battery import BatteryStorageEnv
 from battery_adv_env.envs.forecasters import (
+    DayAheadForecast,
     Forecaster,
     NoisyForecast,
     PerfectForecast,
     PersistenceForecast,
 )
+from battery_adv_env.envs.rl_standard import (
+    RL_READY_CONSTANTS,
+    ObservationScaling,
+    RLReadyConstants,
+)
 from battery_adv_env.envs.vector import BatteryStorageVectorEnv
 
 __all__ = [
+    "ACTION_MAPS",
+    "ADVERSARY_ENV_IDS",
+    "ADVERSARY_TARGETS",
     "ENV_IDS",
+    "MODES",
+    "RL_READY_CONSTANTS",
     "AdversaryEnv",
     "BatteryStorageEnv",
     "BatteryStorageVectorEnv",
+    "DayAheadForecast",
     "Forecaster",
     "NoisyForecast",
+    "ObservationScaling",
     "PerfectForecast",
     "PersistenceForecast",
+    "RLReadyConstants",
+    "default_reward_scale",
+    "flat_observation",
+    "perturbation_from_action",
+    "register_adversary_envs",
     "register_envs",
 ]
 
@@ -93,8 +118,6 @@ def register_envs() -> None:
                 vector_entry_point=_VECTOR_ENTRY_POINT,
                 kwargs=dict(kwargs),
             )
-
-    from battery_adv_env.envs.adversary import register_adversary_envs
 
     register_adversary_envs()
 

@@ -1,15 +1,16 @@
-"""The experiment layer: the paper's protocol, `evaluate`, statistics, figures and reports.
+"""The sweep engine: controllers x attacks x budgets x series, as tidy DataFrames.
 
-* `paper_protocol` / `paper_series`: Sec. IV's settings and series as a preset;
-* `evaluate`: attacks x budgets x series against a controller, a tidy DataFrame,
-  in parallel through joblib or a Dask cluster;
-* `summarize`: average increases (ratio of means, the paper's convention, and the
-  mean of per-series ratios, with bootstrap intervals) and Wilcoxon tests;
-* `reproduce`: the whole of Sec. IV end to end (CSV, Markdown, JSON, figures);
-* `closed_loop_evaluate`: receding-horizon episodes under the ForecastAttack wrapper.
+* `evaluate`: open-loop sweeps (one plan per series), in parallel through joblib
+  or a Dask cluster; `closed_loop_evaluate`: receding-horizon episodes with every
+  forecast window attacked; `run_episode`: one such episode;
+* `SeriesSet`: the demand series a sweep runs on; `ControllerSpec`: a picklable
+  recipe of a victim controller;
+* the attack registry (`ATTACKS`, `register_attack`, `get_attack`, ...);
+* statistics (`summarize`, `ratio_of_means`, `mean_of_ratios`, `bootstrap_ci`,
+  `wilcoxon_p`).
 
-`evaluate` and `reproduce` are imported here (each is also the name of its
-submodule); the other names are imported on first use.
+The studies built on it (the paper's Sec. IV, the robustness report, the detection
+studies) live one layer up, in `battery_adv_env.studies`.
 """
 
 from __future__ import annotations
@@ -17,69 +18,58 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+# Imported here, not lazily: each is also the name of its submodule, which would shadow it.
+from battery_adv_env.evaluation.closed_loop_evaluate import closed_loop_evaluate
 from battery_adv_env.evaluation.evaluate import evaluate
-from battery_adv_env.evaluation.reproduce import reproduce
 
 __all__ = [
     "ATTACKS",
-    "PAPER_RESULTS",
     "AttackContext",
     "AttackImportNotAllowedError",
     "AttackSpec",
     "AttackUnavailableError",
-    "PaperProtocol",
+    "ControllerSpec",
     "SeriesSet",
-    "arima_set",
     "available_attacks",
     "bootstrap_ci",
     "closed_loop_evaluate",
     "evaluate",
     "get_attack",
     "mean_of_ratios",
-    "paper_protocol",
-    "paper_series",
-    "pjm_sliding_windows",
     "ratio_of_means",
     "register_attack",
-    "render_readme_section",
-    "reproduce",
+    "run_episode",
     "summarize",
     "wilcoxon_p",
 ]
 
+#: Where each public name is defined (imported on first access, PEP 562).
 _WHERE = {
-    "ATTACKS": "registry",
-    "AttackContext": "registry",
-    "AttackSpec": "registry",
-    "AttackImportNotAllowedError": "registry",
-    "AttackUnavailableError": "registry",
-    "available_attacks": "registry",
-    "get_attack": "registry",
-    "register_attack": "registry",
-    "PAPER_RESULTS": "protocol",
-    "PaperProtocol": "protocol",
-    "SeriesSet": "series",
-    "arima_set": "protocol",
-    "paper_protocol": "protocol",
-    "paper_series": "protocol",
-    "pjm_sliding_windows": "protocol",
-    "bootstrap_ci": "stats",
-    "mean_of_ratios": "stats",
-    "ratio_of_means": "stats",
-    "summarize": "stats",
-    "wilcoxon_p": "stats",
-    "render_readme_section": "report",
-    "closed_loop_evaluate": "closed_loop",
+    "ATTACKS": "battery_adv_env.evaluation.registry",
+    "AttackContext": "battery_adv_env.evaluation.registry",
+    "AttackImportNotAllowedError": "battery_adv_env.evaluation.registry",
+    "AttackSpec": "battery_adv_env.evaluation.registry",
+    "AttackUnavailableError": "battery_adv_env.evaluation.registry",
+    "ControllerSpec": "battery_adv_env.evaluation.victims",
+    "SeriesSet": "battery_adv_env.evaluation.series",
+    "available_attacks": "battery_adv_env.evaluation.registry",
+    "bootstrap_ci": "battery_adv_env.evaluation.stats",
+    "get_attack": "battery_adv_env.evaluation.registry",
+    "mean_of_ratios": "battery_adv_env.evaluation.stats",
+    "ratio_of_means": "battery_adv_env.evaluation.stats",
+    "register_attack": "battery_adv_env.evaluation.registry",
+    "run_episode": "battery_adv_env.evaluation.receding_horizon",
+    "summarize": "battery_adv_env.evaluation.stats",
+    "wilcoxon_p": "battery_adv_env.evaluation.stats",
 }
 
 
 def __getattr__(name: str) -> Any:
-    """Import the public names lazily from their submodules."""
+    """Import a public name from the module that defines it, on first access."""
     if name in _WHERE:
-        module = importlib.import_module(f"battery_adv_env.evaluation.{_WHERE[name]}")
-        return getattr(module, name)
+        return getattr(importlib.import_module(_WHERE[name]), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def __dir__() -> list[str]:
-    return sorted(__all__)
+    return sorted(set(globals()) | set(__all__))

@@ -9,7 +9,7 @@ backend or cluster; `run_chunked` does all of that for one evaluation. Here
 too: the argument checks both APIs share, and `check_available`, which drops
 the attacks a victim cannot face (`AttackUnavailableError`) and says why. The
 victim's recipe (`ControllerSpec`, `controller_spec`, `CONTROLLERS`) lives in
-`battery_adv_env.evaluation.victims` and is importable from here too.
+`battery_adv_env.evaluation.victims`.
 """
 
 from __future__ import annotations
@@ -37,22 +37,19 @@ from battery_adv_env.evaluation.registry import (
     get_attack,
 )
 from battery_adv_env.evaluation.series import SeriesSet
-from battery_adv_env.evaluation.victims import CONTROLLERS, ControllerSpec, controller_spec
+from battery_adv_env.evaluation.victims import ControllerSpec
 from battery_adv_env.system import InputDrivenSystem
 
 __all__ = [
     "CHUNK_SIZE",
     "COLUMNS",
-    "CONTROLLERS",
-    "ControllerSpec",
     "as_series_values",
     "check_available",
     "check_deltas",
+    "check_evaluation_seed",
     "check_jobs",
-    "check_seed",
     "check_system",
     "chunks",
-    "controller_spec",
     "paper_system",
     "resolve_attacks",
     "row_seed",
@@ -154,7 +151,7 @@ def check_jobs(n_jobs: Any) -> int | None:
     return None if n_jobs is None else check_n_jobs(n_jobs, "n_jobs")
 
 
-def check_seed(seed: Any) -> int:
+def check_evaluation_seed(seed: Any) -> int:
     """Return the evaluation seed, an int >= 0.
 
     Raises:

@@ -24,10 +24,6 @@ victim built in this process): an attack whose factory raises
 `AttackUnavailableError` there (e.g. a learned attack without a model for the
 MPC) is left out, every other row runs, and the reasons are in
 ``df.attrs["skipped"]`` and logged as warnings.
-
-The registry's names (`ATTACKS`, `AttackSpec`, `register_attack`, ...) and the
-engine's (`COLUMNS`, `ControllerSpec`, `run_tasks`, `tidy_frame`) are also
-importable from here, their former home.
 """
 
 from __future__ import annotations
@@ -39,51 +35,26 @@ import pandas as pd
 
 from battery_adv_env._validation import check_positive_int
 from battery_adv_env.evaluation.engine import (
-    CHUNK_SIZE,
-    COLUMNS,
     as_series_values,
     check_available,
     check_deltas,
+    check_evaluation_seed,
     check_jobs,
-    check_seed,
     check_system,
     paper_system,
     resolve_attacks,
     run_chunked,
-    run_tasks,
-    tidy_frame,
 )
 from battery_adv_env.evaluation.open_loop import OpenLoopTask, run_open_loop_task
 from battery_adv_env.evaluation.registry import (
-    ATTACKS,
-    ENTRY_POINT_GROUP,
     AttackContext,
-    AttackImportNotAllowedError,
     AttackSpec,
-    AttackUnavailableError,
-    available_attacks,
-    get_attack,
-    register_attack,
 )
-from battery_adv_env.evaluation.victims import ControllerSpec, controller_spec
+from battery_adv_env.evaluation.victims import controller_spec
 from battery_adv_env.system import InputDrivenSystem
 
 __all__ = [
-    "ATTACKS",
-    "CHUNK_SIZE",
-    "COLUMNS",
-    "ENTRY_POINT_GROUP",
-    "AttackContext",
-    "AttackImportNotAllowedError",
-    "AttackSpec",
-    "AttackUnavailableError",
-    "ControllerSpec",
-    "available_attacks",
     "evaluate",
-    "get_attack",
-    "register_attack",
-    "run_tasks",
-    "tidy_frame",
 ]
 
 #: Deprecated alias of `battery_adv_env.evaluation.engine.paper_system` (kept for old imports).
@@ -191,7 +162,7 @@ def evaluate(
     dataset = _check_dataset(dataset, name)
     x0, norm, deltas = system.check_x0(x0), check_norm(norm), check_deltas(deltas)
     specs = resolve_attacks(attacks, allow_import=allow_import)
-    seed, n_jobs = check_seed(seed), check_jobs(n_jobs)
+    seed, n_jobs = check_evaluation_seed(seed), check_jobs(n_jobs)
     options = _attack_options(method, steps, step_size, restarts, smooth, attack_options)
     ctrl_spec = controller_spec(controller, system, values.shape[1], controller_options)
     specs, skipped = check_available(

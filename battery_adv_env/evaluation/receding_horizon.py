@@ -3,7 +3,7 @@
 The controller re-plans at every step on the forecast window it observes
 (tampered by `ForecastAttack` when an attack is given) and applies the first
 action; the real demand drives the battery. `closed_loop_evaluate`
-(`battery_adv_env.evaluation.closed_loop`, where `run_episode` is importable
+(`battery_adv_env.evaluation.closed_loop_evaluate`, where `run_episode` is importable
 too) runs it on every series, clean and under every attack and budget.
 """
 

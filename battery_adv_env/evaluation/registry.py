@@ -171,7 +171,7 @@ def _int_option(opts: Mapping[str, Any], key: str, default: int) -> Any:
 
 def _check_victim(ctx: AttackContext, name: str) -> None:
     """Raise `AttackUnavailableError` when the victim cannot be differentiated in the loop."""
-    from battery_adv_env.attacks.episode import check_closed_loop_controller
+    from battery_adv_env.attacks.episode.rollout import check_closed_loop_controller
 
     try:
         check_closed_loop_controller(ctx.controller)

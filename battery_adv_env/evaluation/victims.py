@@ -3,8 +3,7 @@
 `evaluate` and `closed_loop_evaluate` take the victim by name (`CONTROLLERS`:
 "lqr", "mpc", "robust_mpc") or as a built `Controller`; `controller_spec`
 checks either and returns the `ControllerSpec` every worker builds its
-controller from. These names are also importable from
-`battery_adv_env.evaluation.engine`, their former home.
+controller from.
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ import pytest
 @pytest.fixture(scope="session")
 def tiny_run(tmp_path_factory):
     """Train a PPO adversary for 256 steps with ``battery-adv train-adversary``; return its dir."""
-    from agents.train import add_agent_commands
+    from battery_adv_env.cli.agents import add_agent_commands
 
     out = tmp_path_factory.mktemp("adversary")
     parser = argparse.ArgumentParser(prog="battery-adv")
@@ -34,7 +34,7 @@ def tiny_run(tmp_path_factory):
 
 def train_tiny_controller(out, **kwargs):
     """Train the RL controller for 128 PPO steps into ``out`` (``kwargs``: e.g. ``adversarial``)."""
-    from agents.rl_controller import train_controller
+    from agents.controller.training import train_controller
 
     return train_controller(
         timesteps=128,

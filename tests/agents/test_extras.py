@@ -16,8 +16,8 @@ def test_a_missing_package_raises_an_import_error_naming_the_extra(monkeypatch, 
 
 
 def test_training_and_loading_without_the_extra_raise_the_same_error(monkeypatch, tmp_path):
-    from agents.learned_attack import LearnedAttack
-    from agents.train import train_adversary
+    from agents.adversary.learned_attack import LearnedAttack
+    from agents.adversary.train import train_adversary
 
     monkeypatch.setitem(sys.modules, "stable_baselines3", None)
     with pytest.raises(ImportError, match=r"battery-adv-env\[rl\]"):
@@ -42,15 +42,16 @@ def test_the_package_and_agents_import_without_torch_or_sb3():
         "            raise ImportError('blocked ' + name)\n"
         "sys.meta_path.insert(0, Block())\n"
         "import battery_adv_env, battery_adv_env.envs.adversary, battery_adv_env.evaluation\n"
-        "import agents, agents.train, agents.learned_attack, agents.rl_controller\n"
-        "from battery_adv_env.envs.adversary import AdversaryEnv\n"
+        "import agents, agents.adversary.train, agents.adversary.learned_registry\n"
+        "import agents.controller.policy, battery_adv_env.cli.agents\n"
+        "from battery_adv_env.envs import AdversaryEnv\n"
         "env = AdversaryEnv(delta=0.5)\n"
         "env.reset(seed=0)\n"
         "import argparse\n"
         "p = argparse.ArgumentParser()\n"
-        "agents.train.add_agent_commands(p.add_subparsers())\n"
+        "battery_adv_env.cli.agents.add_agent_commands(p.add_subparsers())\n"
         "try:\n"
-        "    agents.train.train_adversary(timesteps=8)\n"
+        "    agents.adversary.train.train_adversary(timesteps=8)\n"
         "except ImportError as exc:\n"
         "    assert 'battery-adv-env[rl]' in str(exc), exc\n"
         "print('ok')\n"
@@ -64,7 +65,7 @@ def test_the_package_and_agents_import_without_torch_or_sb3():
 
 def test_importing_agents_does_not_import_torch():
     code = (
-        "import sys, agents, agents.train, agents.learned_attack, agents.rl_controller\n"
+        "import sys, agents, agents.adversary.learned_registry, agents.controller.policy\n"
         "import battery_adv_env.envs.adversary\n"
         "print('torch' in sys.modules, 'stable_baselines3' in sys.modules)\n"
     )

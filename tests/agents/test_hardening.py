@@ -8,17 +8,12 @@ import zipfile
 import numpy as np
 import pytest
 
-from agents.learned_attack import (
-    LEARNED_ATTACK,
-    MODEL_ENV_VAR,
-    LearnedAttack,
-    adversary_metadata,
-    find_model,
-    read_metadata,
-)
+from agents.adversary.learned_attack import LearnedAttack
+from agents.adversary.learned_registry import LEARNED_ATTACK, MODEL_ENV_VAR, find_model
+from agents.adversary.metadata import adversary_metadata, read_metadata
 from agents.model_files import ModelFileError
 from battery_adv_env import InputDrivenSystem
-from battery_adv_env.envs.adversary import AdversaryEnv
+from battery_adv_env.envs.adversary.env import AdversaryEnv
 
 PAPER = InputDrivenSystem.paper()
 FIT = {"horizon": 50, "p": 1, "victim": "lqr", "norm": "l2", "delta": 1.0}
@@ -88,7 +83,7 @@ def _write_metadata(path, **changes):
 
 
 def test_metadata_that_does_not_parse_raises_a_model_file_error_naming_it(tmp_path):
-    from agents.rl_controller import RLController
+    from agents.controller.policy import RLController
 
     (tmp_path / "model.zip").write_bytes(b"")
     (tmp_path / "model.json").write_text('{"format": "battery-adv-adversary/1", ', encoding="utf-8")
@@ -216,7 +211,7 @@ def _one_line(capsys):
 
 
 def _run(argv):
-    from battery_adv_env.cli import main
+    from battery_adv_env.cli.main import main
 
     try:
         return main(argv)
@@ -267,10 +262,11 @@ def test_train_controller_flags_are_checked_when_parsed(capsys, argv, flag, says
 
 
 def test_negative_seeds_raise_naming_seed(tmp_path):
-    from agents.evaluation import evaluate_model
-    from agents.report import adversary_report
-    from agents.rl_controller import controller_report, train_controller
-    from agents.train import train_adversary
+    from agents.adversary.held_out import evaluate_model
+    from agents.adversary.report import adversary_report
+    from agents.adversary.train import train_adversary
+    from agents.controller.training import train_controller
+    from agents.controller.transfer import controller_report
 
     calls = [
         lambda: train_adversary(timesteps=8, out=tmp_path, seed=-1),

@@ -14,16 +14,16 @@ from hypothesis import HealthCheck, assume, given, settings
 
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.attacks import ClosedLoopAttack, norm_of
-from battery_adv_env.attacks.episode import (
+from battery_adv_env.attacks.episode.replay import ReplayAttack
+from battery_adv_env.attacks.episode.rollout import (
     episode_gradient,
     episode_target,
     episode_windows,
     rollout,
 )
-from battery_adv_env.attacks.replay import ReplayAttack
 from battery_adv_env.control import LQRController, MPCController
 from battery_adv_env.envs import BatteryStorageEnv
-from battery_adv_env.evaluation.closed_loop import run_episode
+from battery_adv_env.evaluation.receding_horizon import run_episode
 from tests.strategies import systems
 
 

@@ -7,7 +7,7 @@ from battery_adv_env import InputDrivenSystem
 from battery_adv_env.attacks import OnlineAttack
 from battery_adv_env.control import LQRController, MPCController
 from battery_adv_env.envs import BatteryStorageEnv
-from battery_adv_env.evaluation.closed_loop import run_episode
+from battery_adv_env.evaluation.receding_horizon import run_episode
 from battery_adv_env.wrappers import ForecastAttack
 from tests.attacks.test_closed_loop_attack import PlanOnly, demand, paper_mpc
 

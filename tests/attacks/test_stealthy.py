@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.attacks import StealthyCostAttack
-from battery_adv_env.attacks.stealthy import max_quadratic_two_ellipsoids, sdp_bound
+from battery_adv_env.attacks._qcqp import max_quadratic_two_ellipsoids, sdp_bound
 from battery_adv_env.control import LQRController
 from battery_adv_env.defenses import ChiSquareDetector, CusumDetector, NotFittedError
 from battery_adv_env.envs import BatteryStorageEnv
@@ -128,7 +128,7 @@ def test_with_the_realised_demand_known_the_tampered_statistic_never_alarms(rela
         F = S * (1 + 0.03 * rng.standard_normal(T))
         res = StealthyCostAttack(ctrl, 5.0, det, 0.05).perturb(1.0, F, evidence=S)
         if res.status != "infeasible":
-            assert det.score(res.forecast, S) <= det.threshold(0.05) * (1 + 1e-9)
+            assert det.score_samples(res.forecast, S) <= det.threshold(0.05) * (1 + 1e-9)
             assert res.info["exact_form"]
 
 

@@ -6,7 +6,7 @@ from hypothesis import strategies as st
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.attacks.targets import (
     controller_bounds,
-    evaluate,
+    evaluate_target,
     forecast_gradient,
     make_target,
 )
@@ -110,10 +110,10 @@ def test_forecast_gradient_matches_finite_differences_through_the_lqr(sys_rng, T
     x0 = rng.normal(size=system.n)
     S = rng.normal(size=(T, system.p))
     S_hat = S + 0.3 * rng.normal(size=S.shape)
-    h, plan, x = evaluate(target, ctrl, x0, S, S_hat)
+    h, plan, x = evaluate_target(target, ctrl, x0, S, S_hat)
     assert h == pytest.approx(target.value(plan.u, system.rollout(x0, plan.u, S)))
     grad, _ = forecast_gradient(target, system, ctrl.jacobian(x0, S_hat), plan.u, x)
-    fd = fd_grad(lambda z: evaluate(target, ctrl, x0, S, z)[0], S_hat, h=1e-7)
+    fd = fd_grad(lambda z: evaluate_target(target, ctrl, x0, S, z)[0], S_hat, h=1e-7)
     scale = max(1.0, np.abs(fd).max())
     np.testing.assert_allclose(grad, fd, atol=1e-5 * scale)
 

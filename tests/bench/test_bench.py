@@ -7,7 +7,7 @@ import pytest
 
 from battery_adv_env.bench import BENCHMARKS, format_rows, run_benchmarks, select_benchmarks, timing
 from battery_adv_env.bench.timing import median_ms
-from battery_adv_env.cli import main
+from battery_adv_env.cli.main import main
 
 
 def status_and_error(argv, capsys):

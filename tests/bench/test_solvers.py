@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 
 from battery_adv_env.bench import solvers
-from battery_adv_env.bench.solver_problems import (
+from battery_adv_env.bench.solvers.problems import (
     condensed_qp,
     energy_signs,
     random_instance,
     scalar_instance,
 )
-from battery_adv_env.bench.solvers import reduced_kkt_jacobian
-from battery_adv_env.cli import SOLVER_MARKERS, main
+from battery_adv_env.bench.solvers.run import reduced_kkt_jacobian
+from battery_adv_env.cli.main import SOLVER_MARKERS, main
 
 
 def binding_scalar(T=8):

@@ -6,8 +6,8 @@ from hypothesis import strategies as st
 
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.control import MPCController, qp
-from battery_adv_env.control._sensitivity import active_set_jacobian, active_set_jacobian_1
-from battery_adv_env.control.plan_active_set import identify_active_set
+from battery_adv_env.control.sensitivity.implicit import active_set_jacobian, active_set_jacobian_1
+from battery_adv_env.control.sensitivity.plan_active_set import identify_active_set
 
 
 def test_kernels_for_picks_the_constant_dimension_entry_points_only_for_n_m_1():

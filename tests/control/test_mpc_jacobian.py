@@ -153,8 +153,8 @@ def test_jacobian_of_energy_infeasible_plan_is_zero():
 @settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
 @given(constrained_instances(max_T=15))
 def test_dense_fallback_agrees_with_riccati_kernel(inst):
-    from battery_adv_env.control._sensitivity import active_set_jacobian, dense_jacobian
-    from battery_adv_env.control.plan_active_set import identify_active_set
+    from battery_adv_env.control.sensitivity.implicit import active_set_jacobian, dense_jacobian
+    from battery_adv_env.control.sensitivity.plan_active_set import identify_active_set
 
     system, T, x0, S, kw = inst
     ctrl = MPCController(system, T, **kw)

@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from battery_adv_env import InputDrivenSystem
-from battery_adv_env.control import MPCController, PlanBatch, batch_act
-from battery_adv_env.control.batch import PARALLEL_MIN_BATCH
+from battery_adv_env.control import MPCController, PlanBatch
+from battery_adv_env.control.mpc import batch_act
+from battery_adv_env.control.mpc.batch import PARALLEL_MIN_BATCH
 from battery_adv_env.envs import BatteryStorageVectorEnv
 
 T = 12

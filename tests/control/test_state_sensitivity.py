@@ -6,7 +6,7 @@ from hypothesis import HealthCheck, assume, given, settings
 
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.control import LQRController, MPCController
-from battery_adv_env.control.state_sensitivity import mpc_jacobians
+from battery_adv_env.control.sensitivity.state import mpc_jacobians
 from tests.control.mpc_reference import constrained_instances
 from tests.control.test_mpc_jacobian import active_pattern, same_pattern
 

@@ -5,8 +5,8 @@ import sys
 
 _SCRIPT = """
 from battery_adv_env.control import qp
-from battery_adv_env.control._sensitivity import active_set_jacobian, active_set_jacobian_1
-from battery_adv_env.control.mpc import warm_up
+from battery_adv_env.control.sensitivity.implicit import active_set_jacobian, active_set_jacobian_1
+from battery_adv_env.control.mpc.controller import warm_up
 
 warm_up()
 entry = {"active_set_jacobian": active_set_jacobian, "active_set_jacobian_1": active_set_jacobian_1}

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from battery_adv_env.cli import main
+from battery_adv_env.cli.main import main
 from battery_adv_env.data import (
     ENV_VAR,
     DataFormatError,

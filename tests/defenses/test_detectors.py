@@ -32,7 +32,7 @@ def _binomial_band(alpha: float, n: int, z: float = 4.0) -> float:
 def test_chi_square_false_alarm_rate_matches_the_target_with_the_true_covariance(alpha):
     det = ChiSquareDetector(W_LEN, covariance=SIGMA)
     r = _gaussian(20000, seed=1)
-    rate = np.mean(det.score(r, np.zeros_like(r)) > det.threshold(alpha))
+    rate = np.mean(det.score_samples(r, np.zeros_like(r)) > det.threshold(alpha))
     assert abs(rate - alpha) <= _binomial_band(alpha, r.shape[0])
 
 
@@ -42,7 +42,7 @@ def test_chi_square_false_alarm_rate_holds_with_a_fitted_ar1_covariance():
     assert det.model.params["phi"][0] == pytest.approx(0.8, abs=0.01)
     assert det.model.params["scale"][0] == pytest.approx(0.5, rel=0.01)
     test = _gaussian(20000, seed=3)
-    rate = np.mean(det.score(10.0 + test, np.full_like(test, 10.0)) > det.threshold(0.05))
+    rate = np.mean(det.score_samples(10.0 + test, np.full_like(test, 10.0)) > det.threshold(0.05))
     assert abs(rate - 0.05) <= _binomial_band(0.05, 20000)
 
 
@@ -50,8 +50,8 @@ def test_chi_square_score_is_the_mahalanobis_distance_and_the_threshold_the_chi2
     det = ChiSquareDetector(W_LEN, covariance=SIGMA)
     r = _gaussian(5, seed=4)
     expected = [float(x @ np.linalg.solve(SIGMA, x)) for x in r]
-    np.testing.assert_allclose(det.score(r, np.zeros_like(r)), expected, rtol=1e-10)
-    assert det.score(r[0], np.zeros(W_LEN)) == pytest.approx(expected[0], rel=1e-10)
+    np.testing.assert_allclose(det.score_samples(r, np.zeros_like(r)), expected, rtol=1e-10)
+    assert det.score_samples(r[0], np.zeros(W_LEN)) == pytest.approx(expected[0], rel=1e-10)
     assert det.threshold(0.05) == pytest.approx(scipy.stats.chi2.ppf(0.95, W_LEN), rel=1e-12)
 
 
@@ -59,7 +59,7 @@ def test_calibrate_switches_to_the_empirical_quantile_of_the_held_out_scores():
     det = ChiSquareDetector(W_LEN, covariance=SIGMA)
     r = _gaussian(1000, seed=5)
     det.calibrate(r, np.zeros_like(r))
-    scores = np.sort(det.score(r, np.zeros_like(r)))
+    scores = np.sort(det.score_samples(r, np.zeros_like(r)))
     assert det.threshold(0.1) == pytest.approx(np.quantile(scores, 0.9, method="higher"))
     with pytest.raises(ValueError, match=r"`false_alarm_rate` 0.0001 needs at least 10000"):
         det.threshold(1e-4)
@@ -77,13 +77,15 @@ def test_cusum_statistic_matches_pages_recursion_on_the_whitened_residual():
     det = CusumDetector(W_LEN, drift=0.3, covariance=SIGMA)
     r = _gaussian(6, seed=6)
     z = np.linalg.solve(np.linalg.cholesky(SIGMA), r.T).T
-    np.testing.assert_allclose(det.score(r, np.zeros_like(r)), [_loop_cusum(x, 0.3) for x in z])
+    np.testing.assert_allclose(
+        det.score_samples(r, np.zeros_like(r)), [_loop_cusum(x, 0.3) for x in z]
+    )
 
 
 def test_cusum_model_threshold_gives_the_target_false_alarm_rate_on_fresh_null_windows():
     det = CusumDetector(48, covariance=np.eye(48), n_sim=20000, seed=0)
     null = np.random.default_rng(11).standard_normal((20000, 48))
-    rate = np.mean(det.score(null, np.zeros_like(null)) > det.threshold(0.05))
+    rate = np.mean(det.score_samples(null, np.zeros_like(null)) > det.threshold(0.05))
     assert abs(rate - 0.05) <= _binomial_band(0.05, 20000) + _binomial_band(0.05, 20000)
 
 
@@ -113,8 +115,8 @@ def test_consistency_detector_recovers_a_seasonal_naive_forecaster_and_flags_a_s
     np.testing.assert_allclose(det.reference(history[:2])[..., 0], naive[:2], atol=0.05)
     assert det.lookback == 24
     assert det.evidence == "history"
-    assert det.score(forecasts[0] + 1.0, history[0]) > det.threshold(0.001)
-    assert det.score(forecasts[0], history[0]) < det.threshold(0.001)
+    assert det.score_samples(forecasts[0] + 1.0, history[0]) > det.threshold(0.001)
+    assert det.score_samples(forecasts[0], history[0]) < det.threshold(0.001)
 
 
 @settings(max_examples=20, deadline=None)
@@ -130,7 +132,7 @@ def test_quadratic_form_reproduces_the_statistic_of_a_tampered_forecast(seed, re
     if known:
         assert form.exact
         assert form.tau == det.threshold(0.05)
-        assert det.score(F + d, S) == pytest.approx(float(e @ form.W @ e), rel=1e-8)
+        assert det.score_samples(F + d, S) == pytest.approx(float(e @ form.W @ e), rel=1e-8)
     else:
         # the noncentrality lam = d' W d: the statistic's mean over the clean residual is k + lam
         lam = float(d @ form.W @ d)
@@ -149,7 +151,7 @@ def test_detection_rate_bound_holds_by_simulation_for_the_gaussian_model():
     d = np.ones(W_LEN)
     d *= np.sqrt(form.tau / float(d @ form.W @ d))  # on the ellipsoid's boundary
     r = _gaussian(20000, seed=9) + d
-    rate = np.mean(det.score(r, np.zeros_like(r)) > thr)
+    rate = np.mean(det.score_samples(r, np.zeros_like(r)) > thr)
     assert abs(rate - 0.5) <= _binomial_band(0.5, 20000)
 
 
@@ -160,14 +162,14 @@ def test_detectors_are_deterministic_and_leave_their_inputs_alone():
     a = CusumDetector(W_LEN).fit(r, zeros)
     b = CusumDetector(W_LEN).fit(r, zeros)
     assert a.threshold(0.05) == b.threshold(0.05)
-    np.testing.assert_array_equal(a.score(r, zeros), b.score(r, zeros))
+    np.testing.assert_array_equal(a.score_samples(r, zeros), b.score_samples(r, zeros))
     np.testing.assert_array_equal(r, before)
 
 
 def test_bad_input_raises_typed_errors_that_name_the_argument():
     det = ChiSquareDetector(W_LEN)
     with pytest.raises(NotFittedError, match=r"`detector` ChiSquareDetector\(window=24\) is not"):
-        det.score(np.zeros(W_LEN), np.zeros(W_LEN))
+        det.score_samples(np.zeros(W_LEN), np.zeros(W_LEN))
     with pytest.raises(NotFittedError, match="not fitted"):
         det.threshold(0.05)
     fitted = ChiSquareDetector(W_LEN, covariance=SIGMA)
@@ -187,14 +189,14 @@ def test_bad_input_raises_typed_errors_that_name_the_argument():
     with pytest.raises(ValueError, match="'sample' needs more windows"):
         ChiSquareDetector(W_LEN, covariance="sample").fit(np.ones((5, W_LEN)), np.zeros((5, W_LEN)))
     with pytest.raises(ValueError, match=r"`forecasts` must have shape \(N, 24, 1\)"):
-        fitted.score(np.zeros(23), np.zeros(23))
+        fitted.score_samples(np.zeros(23), np.zeros(23))
     with pytest.raises(ValueError, match="`forecasts` and `realised` must hold as many windows"):
-        fitted.score(np.zeros((3, W_LEN)), np.zeros((2, W_LEN)))
+        fitted.score_samples(np.zeros((3, W_LEN)), np.zeros((2, W_LEN)))
     with pytest.raises(ValueError, match="`realised` must be finite"):
-        fitted.score(np.zeros(W_LEN), np.full(W_LEN, np.nan))
+        fitted.score_samples(np.zeros(W_LEN), np.full(W_LEN, np.nan))
     rel = ChiSquareDetector(W_LEN, covariance=SIGMA, relative=True)
     with pytest.raises(ValueError, match="positive baseline"):
-        rel.score(np.ones(W_LEN), np.zeros(W_LEN))
+        rel.score_samples(np.ones(W_LEN), np.zeros(W_LEN))
     with pytest.raises(ValueError, match="`detection_rate` must be >= the clean alarm rate"):
         fitted.quadratic_form(0.05, np.zeros(W_LEN), detection_rate=0.01)
     with pytest.raises(ValueError, match="`drift` must be >= 0"):

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.control import MPCController
 from battery_adv_env.defenses import RobustMPCController
-from battery_adv_env.defenses._robust_jacobian import polish
+from battery_adv_env.defenses.robust._jacobian import polish
 from tests.strategies import systems
 
 PAPER = InputDrivenSystem.paper()

@@ -4,8 +4,9 @@ import pytest
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.attacks import RandomAttack
 from battery_adv_env.control import LQRController, MPCController
-from battery_adv_env.evaluation.closed_loop import closed_loop_evaluate, run_episode
-from battery_adv_env.evaluation.evaluate import COLUMNS
+from battery_adv_env.evaluation.closed_loop_evaluate import closed_loop_evaluate
+from battery_adv_env.evaluation.engine import COLUMNS
+from battery_adv_env.evaluation.receding_horizon import run_episode
 
 
 def _manual_receding_horizon(system, ctrl, S, T, x0, lo, hi):

@@ -6,12 +6,12 @@ import pytest
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.attacks import ClosedLoopAttack
 from battery_adv_env.control import Controller, MPCController
-from battery_adv_env.evaluation.closed_loop import closed_loop_evaluate
+from battery_adv_env.evaluation.closed_loop_evaluate import closed_loop_evaluate
 from battery_adv_env.evaluation.engine import row_seed
 from battery_adv_env.evaluation.evaluate import evaluate
-from battery_adv_env.evaluation.experiment import CLOSED_LOOP_ATTACKS, _dataset_runs
-from battery_adv_env.evaluation.protocol import paper_protocol
 from battery_adv_env.evaluation.registry import ATTACKS
+from battery_adv_env.studies.paper.experiment import CLOSED_LOOP_ATTACKS, _dataset_runs
+from battery_adv_env.studies.paper.protocol import paper_protocol
 
 MPC = {"controller": "mpc", "controller_options": {"u_min": 0.5, "u_max": 1.6}}
 SERIES = 1.0 + 0.6 * np.sin(np.arange(24.0) / 1.7).reshape(2, 12)

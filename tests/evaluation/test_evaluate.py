@@ -8,17 +8,17 @@ from hypothesis import given, settings
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.attacks import CostAttack, GradientAttack, RandomAttack
 from battery_adv_env.control import LQRController, MPCController
-from battery_adv_env.evaluation import arima_set
-from battery_adv_env.evaluation.evaluate import (
+from battery_adv_env.evaluation.engine import COLUMNS
+from battery_adv_env.evaluation.evaluate import evaluate
+from battery_adv_env.evaluation.registry import (
     ATTACKS,
-    COLUMNS,
     AttackImportNotAllowedError,
     AttackSpec,
     available_attacks,
-    evaluate,
     get_attack,
     register_attack,
 )
+from battery_adv_env.studies.paper.protocol import arima_set
 from tests.strategies import systems
 
 NUMERIC = [

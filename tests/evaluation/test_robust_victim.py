@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 
 from battery_adv_env import InputDrivenSystem
-from battery_adv_env.cli import main
+from battery_adv_env.cli.main import main
 from battery_adv_env.data import arima_series
 from battery_adv_env.defenses import RobustMPCController
 from battery_adv_env.evaluation import evaluate
-from battery_adv_env.evaluation.closed_loop import closed_loop_evaluate
-from battery_adv_env.evaluation.experiment import run_experiment
+from battery_adv_env.evaluation.closed_loop_evaluate import closed_loop_evaluate
+from battery_adv_env.studies.paper.experiment import run_experiment
 
 BOX = {"u_min": 1.0, "u_max": 5.0}
 

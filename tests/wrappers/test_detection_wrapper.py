@@ -1,4 +1,4 @@
-"""DetectionWrapper: the scores are the detector's on the windows the operator sees."""
+"""ForecastDetection: the scores are the detector's on the windows the operator sees."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from battery_adv_env.defenses import (
 )
 from battery_adv_env.envs import BatteryStorageEnv
 from battery_adv_env.envs.forecasters import DayAheadForecast
-from battery_adv_env.wrappers import DetectionWrapper, ForecastAttack
+from battery_adv_env.wrappers import ForecastAttack, ForecastDetection
 
 H, W_LEN, STEPS = 6, 4, 12
 DEMAND = 15.0 + 3.0 * np.sin(np.arange(60) / 3.0)
@@ -50,7 +50,7 @@ def test_residual_detector_scores_the_current_hour_forecasts_against_the_realise
 ):
     det = detector_cls(W_LEN, covariance=0.2 * np.eye(W_LEN))
     attack = RandomAttack(2.0, seed=0) if attacked else None
-    shown, infos, realised = _rollout(DetectionWrapper(_env(attack), det, 0.05))
+    shown, infos, realised = _rollout(ForecastDetection(_env(attack), det, 0.05))
     lead0 = np.array([f[0] for f in shown[:-1]])  # the forecast of hour t shown at step t
     R = np.array(realised)
     for t, info in enumerate(infos):
@@ -58,15 +58,15 @@ def test_residual_detector_scores_the_current_hour_forecasts_against_the_realise
             assert np.isnan(info["detector_score"])
             assert info["alarm"] is False
             continue
-        expected = det.score(lead0[t - W_LEN : t], R[t - W_LEN : t])
+        expected = det.score_samples(lead0[t - W_LEN : t], R[t - W_LEN : t])
         assert info["detector_score"] == pytest.approx(expected, rel=1e-12)
         assert info["alarm"] == (expected > det.threshold(0.05))
 
 
 def test_the_detector_sees_the_tampered_forecast_under_forecast_attack():
     det = ChiSquareDetector(W_LEN, covariance=0.2 * np.eye(W_LEN))
-    _, clean, _ = _rollout(DetectionWrapper(_env(), det, 0.05))
-    _, attacked, _ = _rollout(DetectionWrapper(_env(RandomAttack(3.0, seed=0)), det, 0.05))
+    _, clean, _ = _rollout(ForecastDetection(_env(), det, 0.05))
+    _, attacked, _ = _rollout(ForecastDetection(_env(RandomAttack(3.0, seed=0)), det, 0.05))
     scores = [
         (a["detector_score"], b["detector_score"]) for a, b in zip(clean, attacked, strict=True)
     ]
@@ -80,32 +80,34 @@ def test_consistency_detector_scores_each_incoming_window_against_the_history():
     forecasts = history[:, :W_LEN] + 0.1 * rng.standard_normal((200, W_LEN))
     det = ConsistencyDetector(W_LEN, periods=(24,)).fit(forecasts, history)
     past = 15.0 + rng.standard_normal(24)
-    env = DetectionWrapper(_env(), det, 0.05, history=past)
+    env = ForecastDetection(_env(), det, 0.05, history=past)
     shown, infos, realised = _rollout(env)
     for t, info in enumerate(infos):
         hist = np.r_[past, np.ravel(realised[:t])][-24:]
-        assert info["detector_score"] == pytest.approx(det.score(shown[t][:W_LEN], hist), rel=1e-12)
-    without = DetectionWrapper(_env(), det, 0.05)
+        assert info["detector_score"] == pytest.approx(
+            det.score_samples(shown[t][:W_LEN], hist), rel=1e-12
+        )
+    without = ForecastDetection(_env(), det, 0.05)
     assert np.isnan(without.reset(seed=1)[1]["detector_score"])
 
 
 def test_seeded_episodes_are_deterministic():
     det = CusumDetector(W_LEN, covariance=0.2 * np.eye(W_LEN))
-    a = [i["detector_score"] for i in _rollout(DetectionWrapper(_env(), det, 0.05))[1]]
-    b = [i["detector_score"] for i in _rollout(DetectionWrapper(_env(), det, 0.05))[1]]
+    a = [i["detector_score"] for i in _rollout(ForecastDetection(_env(), det, 0.05))[1]]
+    b = [i["detector_score"] for i in _rollout(ForecastDetection(_env(), det, 0.05))[1]]
     np.testing.assert_array_equal(a, b)
 
 
 def test_bad_input_raises_typed_errors_that_name_the_argument():
     good = ChiSquareDetector(W_LEN, covariance=np.eye(W_LEN))
     with pytest.raises(NotFittedError, match="`detector` ChiSquareDetector"):
-        DetectionWrapper(_env(), ChiSquareDetector(W_LEN), 0.05)
+        ForecastDetection(_env(), ChiSquareDetector(W_LEN), 0.05)
     with pytest.raises(TypeError, match=r"`detector` must be a battery_adv_env\.defenses Detector"):
-        DetectionWrapper(_env(), object(), 0.05)
+        ForecastDetection(_env(), object(), 0.05)
     with pytest.raises(ValueError, match=r"`false_alarm_rate` must be in \(0, 1\), got 1.5"):
-        DetectionWrapper(_env(), good, 1.5)
+        ForecastDetection(_env(), good, 1.5)
     with pytest.raises(ValueError, match="`detector` must test 1-component demand"):
-        DetectionWrapper(_env(), ChiSquareDetector(2, covariance=np.eye(4)), 0.05)
+        ForecastDetection(_env(), ChiSquareDetector(2, covariance=np.eye(4)), 0.05)
     rng = np.random.default_rng(0)
     cons = ConsistencyDetector(8, periods=(8,)).fit(
         rng.normal(size=(40, 8)), rng.normal(size=(40, 8))
@@ -113,7 +115,7 @@ def test_bad_input_raises_typed_errors_that_name_the_argument():
     with pytest.raises(
         ValueError, match="`detector` window 8 must be <= the env's forecast window 6"
     ):
-        DetectionWrapper(_env(), cons, 0.05)
+        ForecastDetection(_env(), cons, 0.05)
     cartpole = gym.make("CartPole-v1")
     with pytest.raises(TypeError, match="`env` must have a Dict observation space"):
-        DetectionWrapper(cartpole, good, 0.05)
+        ForecastDetection(cartpole, good, 0.05)

@@ -8,7 +8,8 @@ from gymnasium import spaces
 import battery_adv_env.envs  # noqa: F401  (registers the ids)
 from battery_adv_env.control import MPCController
 from battery_adv_env.envs import ENV_IDS, BatteryStorageEnv
-from battery_adv_env.wrappers import RL_READY_CONSTANTS, ObservationScaling, RLReady
+from battery_adv_env.envs.rl_standard import RL_READY_CONSTANTS, ObservationScaling
+from battery_adv_env.wrappers import RLReady
 
 ARIMA_ID = "BatteryAdv/BatteryStorageARIMA-v0"
 
@@ -180,7 +181,8 @@ def test_bad_input_raises_a_typed_error_naming_the_argument():
 
 
 def test_the_zoo_schedules_decay_linearly_to_zero_and_one_update_is_one_minibatch():
-    from battery_adv_env.bench.rl import ZOO_N_ENVS, ZOO_PPO, _hyperparams
+    from agents.controller.ppo_defaults import ZOO_N_ENVS, ZOO_PPO
+    from battery_adv_env.bench.rl import _hyperparams
 
     params = _hyperparams("zoo")
     for name, start in (("learning_rate", 1e-3), ("clip_range", 0.2)):

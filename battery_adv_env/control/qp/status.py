@@ -5,13 +5,6 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
-    "CODE_BAD_INPUT",
-    "CODE_FAILED",
-    "CODE_INACCURATE",
-    "CODE_OPTIMAL",
-    "KIND_EPI",
-    "KIND_U",
-    "KIND_X",
     "KKT_OPTIMAL",
     "default_options",
 ]

@@ -1,0 +1,1 @@
+"""The RL battery controller (the second victim): its env stack, training and attacks on it."""

@@ -1,0 +1,1 @@
+"""``battery-adv bench --solvers``: our MPC solver against QP libraries on the same instances."""

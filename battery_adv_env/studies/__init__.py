@@ -1,0 +1,62 @@
+"""The studies and reports built on the sweep engine: the paper, robustness, detection.
+
+* `battery_adv_env.studies.paper`: Sec. IV of the paper as a preset
+  (`paper_protocol`, `paper_series`) and `reproduce`, end to end (CSV, Markdown,
+  JSON, the figures equivalent to Fig. 2 and 3);
+* `battery_adv_env.studies.robustness`: `robustness_report`, every controller
+  against every attack, open and closed loop, with certificates and detection;
+* `battery_adv_env.studies.detection`: ROC curves, AUC and detection delays
+  (`detection_study`, `detection_delays`);
+* `update_readme`: write a generated section between two marker lines.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+__all__ = [
+    "PAPER_RESULTS",
+    "PaperProtocol",
+    "arima_set",
+    "detection_delays",
+    "detection_study",
+    "paper_protocol",
+    "paper_series",
+    "pjm_sliding_windows",
+    "render_readme_section",
+    "reproduce",
+    "robustness_report",
+    "run_experiment",
+    "update_readme",
+    "write_robustness",
+]
+
+#: Where each public name is defined (imported on first access, PEP 562).
+_WHERE = {
+    "PAPER_RESULTS": "battery_adv_env.studies.paper.protocol",
+    "PaperProtocol": "battery_adv_env.studies.paper.protocol",
+    "arima_set": "battery_adv_env.studies.paper.protocol",
+    "detection_delays": "battery_adv_env.studies.detection.delays",
+    "detection_study": "battery_adv_env.studies.detection.roc",
+    "paper_protocol": "battery_adv_env.studies.paper.protocol",
+    "paper_series": "battery_adv_env.studies.paper.protocol",
+    "pjm_sliding_windows": "battery_adv_env.studies.paper.protocol",
+    "render_readme_section": "battery_adv_env.studies.paper.report",
+    "reproduce": "battery_adv_env.studies.paper.experiment",
+    "robustness_report": "battery_adv_env.studies.robustness.report",
+    "run_experiment": "battery_adv_env.studies.paper.experiment",
+    "update_readme": "battery_adv_env.studies.readme",
+    "write_robustness": "battery_adv_env.studies.robustness.report",
+}
+
+
+def __getattr__(name: str) -> Any:
+    """Import a public name from the module that defines it, on first access."""
+    if name in _WHERE:
+        return getattr(importlib.import_module(_WHERE[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
