@@ -12,8 +12,7 @@ quadratic detector does not see). Attacks on a whole receding-horizon episode
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from battery_adv_env._lazy import lazy_exports
 
 __all__ = [
     "NORMS",
@@ -52,13 +51,4 @@ _WHERE = {
     "project": "battery_adv_env.attacks.base",
 }
 
-
-def __getattr__(name: str) -> Any:
-    """Import a public name from the module that defines it, on first access."""
-    if name in _WHERE:
-        return getattr(importlib.import_module(_WHERE[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE, __all__)

@@ -15,8 +15,7 @@ studies) live one layer up, in `battery_adv_env.studies`.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from battery_adv_env._lazy import lazy_exports
 
 # Imported here, not lazily: each is also the name of its submodule, which would shadow it.
 from battery_adv_env.evaluation.closed_loop_evaluate import closed_loop_evaluate
@@ -63,13 +62,4 @@ _WHERE = {
     "wilcoxon_p": "battery_adv_env.evaluation.stats",
 }
 
-
-def __getattr__(name: str) -> Any:
-    """Import a public name from the module that defines it, on first access."""
-    if name in _WHERE:
-        return getattr(importlib.import_module(_WHERE[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE, __all__)
