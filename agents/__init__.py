@@ -15,8 +15,7 @@ SB3 model files are pickles: load only models you trained or trust.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from battery_adv_env._lazy import lazy_exports
 
 __all__ = [
     "LearnedAttack",
@@ -41,13 +40,4 @@ _WHERE = {
     "train_controller": "agents.controller.training",
 }
 
-
-def __getattr__(name: str) -> Any:
-    """Import a public name from the module that defines it, on first access."""
-    if name in _WHERE:
-        return getattr(importlib.import_module(_WHERE[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE, __all__)

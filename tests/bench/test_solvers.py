@@ -8,7 +8,8 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from battery_adv_env.bench import solvers
+from battery_adv_env.bench.solvers import run as solvers
+from battery_adv_env.bench.solvers.libraries import LIBRARIES
 from battery_adv_env.bench.solvers.problems import (
     condensed_qp,
     energy_signs,
@@ -16,6 +17,7 @@ from battery_adv_env.bench.solvers.problems import (
     scalar_instance,
 )
 from battery_adv_env.bench.solvers.run import reduced_kkt_jacobian
+from battery_adv_env.bench.solvers.table import format_solver_table
 from battery_adv_env.cli.main import SOLVER_MARKERS, main
 
 
@@ -63,7 +65,7 @@ def test_every_library_and_ours_agree_with_cvxpy(case):
     ours = solvers._ours(inst)
     for S, want in zip(forecasts, expected, strict=True):
         np.testing.assert_allclose(ours(S), want, rtol=0, atol=1e-6)
-    for lib in solvers.LIBRARIES:
+    for lib in LIBRARIES:
         solve = lib.make(inst)
         for S, want in zip(forecasts, expected, strict=True):  # warm starts across the calls
             np.testing.assert_allclose(solve(S), want, rtol=0, atol=1e-6, err_msg=lib.key)
@@ -109,7 +111,7 @@ def small_rows():
 
 
 def test_the_table_has_a_row_per_horizon_dimension_hot_loop_and_jacobian(small_rows):
-    table = solvers.format_solver_table(small_rows)
+    table = format_solver_table(small_rows)
     lines = table.splitlines()
     body = [line for line in lines if line.startswith("| ") and not line.startswith("| problem")]
     labels = [line.split(" | ")[0][2:] for line in body]
@@ -123,7 +125,7 @@ def test_the_table_has_a_row_per_horizon_dimension_hot_loop_and_jacobian(small_r
     assert labels[4].endswith("per plan [us]")
     assert labels[5].startswith("jacobian T=8")
     assert len(body) == 6
-    for lib in solvers.LIBRARIES:
+    for lib in LIBRARIES:
         assert f" {lib.key} " in lines[2]
     assert {r["status"] for r in small_rows} == {"ok"}  # every answer within 1e-6 of ours
     assert all(r["reference_ms"] > 0 and r["ours_ms"] > 0 for r in small_rows)
@@ -139,9 +141,9 @@ def test_the_table_prints_the_load_recorded_by_the_run_not_the_load_now(small_ro
     assert all(len(r["load"]) == 3 for r in small_rows)  # recorded as the run ended
     rows = [dict(r, load=[7.25, 6.5, 5.75]) for r in small_rows]
     monkeypatch.setattr(solvers.os, "getloadavg", lambda: (0.0, 0.0, 0.0))
-    assert "load average 7.25, 6.50, 5.75;" in solvers.format_solver_table(rows)
+    assert "load average 7.25, 6.50, 5.75;" in format_solver_table(rows)
     bare = [{k: v for k, v in r.items() if k != "load"} for r in small_rows]
-    assert "load average 0.00, 0.00, 0.00;" in solvers.format_solver_table(bare)
+    assert "load average 0.00, 0.00, 0.00;" in format_solver_table(bare)
 
 
 def test_a_missing_library_says_not_installed(monkeypatch):
@@ -151,7 +153,7 @@ def test_a_missing_library_says_not_installed(monkeypatch):
     assert piqp_rows
     assert {r["status"] for r in piqp_rows} == {"not installed"}
     assert all(r["reference_ms"] is None for r in piqp_rows)
-    table = solvers.format_solver_table(rows)
+    table = format_solver_table(rows)
     assert "| not installed |" in table
     assert "PIQP (not installed)" in table  # the version list
     daqp = [r for r in rows if r["library"] == "DAQP"]

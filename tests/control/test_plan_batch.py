@@ -174,7 +174,7 @@ def test_act_batch_warm_start_agrees_with_cold_plans_along_a_long_run(rounds, mo
     With no correction rounds, the problems whose shifted active set is wrong
     go to the kernel; with them, the warm start solves (nearly) all.
     """
-    monkeypatch.setattr(batch_act, "WARM_ROUNDS", rounds)
+    monkeypatch.setattr(batch_act, "BATCH_WARM_ROUNDS", rounds)
     N, horizon = PARALLEL_MIN_BATCH + 3, 10
     rng = np.random.default_rng(7)
     demand = 17.0 + 6.0 * np.sin(np.arange(400) / 4.0) + rng.normal(scale=1.0, size=400)

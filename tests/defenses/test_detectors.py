@@ -208,3 +208,22 @@ def test_bad_input_raises_typed_errors_that_name_the_argument():
         cons.reference(np.ones((1, 168)))
     with pytest.raises(ValueError, match="`history` must hold at least 168 steps"):
         cons.fit(np.ones((3, 24)), np.ones((3, 100)))
+
+
+@pytest.mark.parametrize("alpha", [0.05, 0.01])
+def test_predict_alarms_at_the_false_alarm_rate_on_clean_windows(alpha):
+    # scikit-learn's convention: predict gives the per-window decision, score_samples the score
+    det = ChiSquareDetector(W_LEN, covariance=SIGMA)
+    r = _gaussian(20000, seed=11)
+    alarms = det.predict(r, np.zeros_like(r), false_alarm_rate=alpha)
+    assert alarms.dtype == bool
+    assert abs(alarms.mean() - alpha) <= _binomial_band(alpha, r.shape[0])
+    chi2 = np.einsum("ij,ij->i", r, np.linalg.solve(SIGMA, r.T).T)
+    np.testing.assert_array_equal(alarms, chi2 > scipy.stats.chi2.ppf(1 - alpha, W_LEN))
+    assert det.predict(r[0], np.zeros(W_LEN), alpha) is bool(chi2[0] > det.threshold(alpha))
+
+
+def test_fit_returns_the_detector_itself():
+    realised = np.zeros((50, W_LEN))
+    for det in (ChiSquareDetector(W_LEN), CusumDetector(W_LEN)):
+        assert det.fit(realised + _gaussian(50, seed=12), realised) is det

@@ -9,12 +9,12 @@ import pytest
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.attacks import CostAttack, RandomAttack, StealthyCostAttack
 from battery_adv_env.control import LQRController
-from battery_adv_env.evaluation.registry import ATTACKS
 from battery_adv_env.studies.detection.roc import detection_study
 from battery_adv_env.studies.detection.windows import DetectionData
 from battery_adv_env.studies.paper.protocol import paper_series
 from battery_adv_env.studies.robustness.sweep import fit_detector
 from battery_adv_env.studies.robustness.tradeoff import (
+    TRADEOFF_ATTACKS,
     tradeoff_markdown,
     tradeoff_plot,
     tradeoff_study,
@@ -72,7 +72,7 @@ def test_default_grid_is_geometric_through_the_paper_budgets(frame):
     ratios = deltas[1:] / deltas[:-1]
     np.testing.assert_allclose(ratios[:3], (1 / 0.3) ** (1 / 3))
     np.testing.assert_allclose(ratios[3:], 3 ** (1 / 3))
-    assert list(dict.fromkeys(frame["attack"])) == list(ATTACKS)
+    assert list(dict.fromkeys(frame["attack"])) == list(TRADEOFF_ATTACKS)
     for _, part in frame.groupby("attack"):
         assert part["delta"].is_monotonic_increasing
     assert set(frame["dataset"]) == {"arima"}

@@ -21,7 +21,6 @@ import numpy as np
 from gymnasium import spaces
 
 from battery_adv_env._validation import as_finite_array, check_nonnegative
-from battery_adv_env.attacks.base import check_norm
 from battery_adv_env.envs.adversary.reward import (
     ADVERSARY_TARGETS,
     clean_running_targets,
@@ -264,6 +263,9 @@ class AdversaryEnv(gym.Env[np.ndarray, np.ndarray]):
         self.render_mode = None
         self.mode, self.target_name, self.action_map = mode, target, action_map
         self.delta = check_delta(delta, positive=True)
+        # imported here: `import battery_adv_env` registers this env and imports no attack
+        from battery_adv_env.attacks.base import check_norm
+
         self.norm = check_norm(norm)
         self.obs_loc = float(as_finite_array(obs_loc, "obs_loc"))
         self.obs_scale = check_positive(obs_scale, "obs_scale")

@@ -13,7 +13,6 @@ from typing import Any
 import numpy as np
 
 from battery_adv_env._validation import as_finite_array, check_nonnegative
-from battery_adv_env.attacks.base import check_norm
 from battery_adv_env.envs.adversary.basis import peak_direction
 
 __all__ = [
@@ -140,6 +139,8 @@ def perturbation_from_action(
     """
     a = np.clip(as_finite_array(action, "action"), -1.0, 1.0)
     delta = check_delta(delta)
+    from battery_adv_env.attacks.base import check_norm  # (`import battery_adv_env` stays light)
+
     order = _ORD[check_norm(norm)]
     flat = _direction(a.reshape(-1), check_action_map(action_map), rows)
     peak = float(np.max(np.abs(flat))) if flat.size else 0.0

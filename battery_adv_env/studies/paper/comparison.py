@@ -51,7 +51,7 @@ def comparison_table(results: ExperimentResults) -> pd.DataFrame:
         bound_pct (``100 bound / mean original cost``), NaN where not applicable.
 
     Example:
-        >>> from battery_adv_env.evaluation import reproduce
+        >>> from battery_adv_env.studies import reproduce
         >>> table = comparison_table(reproduce(None, datasets=["arima"], figures=False))
         >>> row = table[(table["attack"] == "cost") & (table["delta"] == 3.0)].iloc[0]
         >>> round(row["ours_pct"]), float(row["paper_pct"]), round(row["bound_pct"])

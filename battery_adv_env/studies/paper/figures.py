@@ -164,7 +164,8 @@ def cost_figure(
 
     Example:
         >>> import tempfile
-        >>> from battery_adv_env.evaluation import arima_set, evaluate
+        >>> from battery_adv_env.evaluation import evaluate
+        >>> from battery_adv_env.studies import arima_set
         >>> df = evaluate(arima_set([1, 2]), deltas=[1.0], keep_arrays=True)
         >>> with tempfile.TemporaryDirectory() as tmp:
         ...     cost_figure(df, f"{tmp}/fig2.png").stat().st_size > 10_000
@@ -287,7 +288,8 @@ def constraint_figure(
 
     Example:
         >>> import tempfile
-        >>> from battery_adv_env.evaluation import arima_set, evaluate
+        >>> from battery_adv_env.evaluation import evaluate
+        >>> from battery_adv_env.studies import arima_set
         >>> df = evaluate(arima_set([1, 2]), attacks=["random"], deltas=[1.0], controller="mpc",
         ...               controller_options={"u_min": 1.0, "u_max": 5.0}, keep_arrays=True)
         >>> with tempfile.TemporaryDirectory() as tmp:

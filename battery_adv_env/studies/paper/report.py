@@ -72,7 +72,7 @@ def render_markdown(results: ExperimentResults, *, image_dir: str = ".") -> str:
         row, the figures and the conventions.
 
     Example:
-        >>> from battery_adv_env.evaluation import reproduce
+        >>> from battery_adv_env.studies import reproduce
         >>> text = render_markdown(reproduce(None, datasets=["arima"], figures=False))
         >>> text.splitlines()[0]
         '# Reproduction of Sec. IV (Li, Topcu, Chinchali)'
@@ -150,7 +150,7 @@ def render_readme_section(results: ExperimentResults, *, image_dir: str = "resul
         A "## Results" section: the comparison table and the two figures.
 
     Example:
-        >>> from battery_adv_env.evaluation import reproduce
+        >>> from battery_adv_env.studies import reproduce
         >>> section = render_readme_section(reproduce(None, datasets=["arima"], figures=False))
         >>> section.splitlines()[0], "| ARIMA | 0.3 | 7.42 / 7.4 |" in section
         ('## Results', True)
@@ -191,7 +191,7 @@ def write_report(results: ExperimentResults, out: str | os.PathLike[str]) -> dic
 
     Example:
         >>> import tempfile
-        >>> from battery_adv_env.evaluation import reproduce
+        >>> from battery_adv_env.studies import reproduce
         >>> res = reproduce(None, datasets=["arima"], figures=False)
         >>> with tempfile.TemporaryDirectory() as tmp:
         ...     files = write_report(res, tmp)

@@ -40,7 +40,7 @@ class ExperimentResults:
             "controller" and "reason".
 
     Example:
-        >>> from battery_adv_env.evaluation import reproduce
+        >>> from battery_adv_env.studies import reproduce
         >>> res = reproduce(None, datasets=["arima"], figures=False)
         >>> sorted(res.lambda1), len(res.frame), summary_json(res)["arima"]["rows"][0]["attack"]
         (['arima'], 170, 'original')
@@ -108,7 +108,7 @@ def summary_json(results: ExperimentResults) -> dict[str, Any]:
         A JSON-serialisable dict (no NaN: missing values are None).
 
     Example:
-        >>> from battery_adv_env.evaluation import reproduce
+        >>> from battery_adv_env.studies import reproduce
         >>> out = summary_json(reproduce(None, datasets=["arima"], figures=False))
         >>> cost = [r for r in out["arima"]["rows"] if r["attack"] == "cost"]
         >>> [round(r["cost_ratio"], 3) for r in cost], cost[0]["max_u_ratio"]

@@ -15,11 +15,11 @@ from tests.envs.adversary.helpers import PAPER
 # -- the split into modules: old import path, entry points and the helpers ---------------------
 
 
-def test_every_public_name_of_the_old_module_is_the_defining_modules_object():
+def test_every_adversary_name_of_the_envs_package_is_the_defining_modules_object():
     import importlib
 
-    facade = importlib.import_module("battery_adv_env.envs.adversary")
-    assert sorted(facade.__all__) == sorted(
+    facade = importlib.import_module("battery_adv_env.envs")
+    names = sorted(
         [
             "ACTION_MAPS",
             "ADVERSARY_ENV_IDS",
@@ -38,7 +38,8 @@ def test_every_public_name_of_the_old_module_is_the_defining_modules_object():
         "battery_adv_env.envs.adversary.reward",
         "battery_adv_env.envs.adversary.registry",
     ]
-    for name in facade.__all__:
+    assert set(names) <= set(facade.__all__)
+    for name in names:
         defined = [m for m in owners if name in importlib.import_module(m).__all__]
         assert len(defined) == 1, name
         assert getattr(facade, name) is getattr(importlib.import_module(defined[0]), name)
