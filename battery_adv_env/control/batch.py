@@ -246,7 +246,10 @@ def solve_batch(ctrl: Any, X0: np.ndarray, S: np.ndarray) -> tuple[dict[str, np.
                 ctrl._xhi, ctrl._E, ctrl._kind, ctrl._idx, ctrl._sgn, ctrl._h, ctrl._esg,
                 ctrl._fixed, ctrl._ufixv, ctrl._trace, ctrl._opts)  # fmt: skip
         _run_kernel(prob, X0, S, a)
-    todo = np.flatnonzero(a["i"][:, 0] != qp.CODE_OPTIMAL)
+    # "optimal" needs the feasibility certificate too (`MPCController._accept`'s test)
+    cert = ctrl._cert
+    certified = (a["f"][:, 3] <= cert.violation_tol) & (a["f"][:, 2] <= cert.cost_limit)
+    todo = np.flatnonzero((a["i"][:, 0] != qp.CODE_OPTIMAL) | ~certified)
     plans = {int(i): ctrl.plan(X0[i], S[i]) for i in todo}
     objective = a["f"][:, 2]
     ok = np.isfinite(objective) & np.isfinite(a["u"].reshape(N, -1)).all(axis=1)

@@ -35,6 +35,7 @@ from battery_adv_env.control.mpc_data import kernel_data
 from battery_adv_env.control.mpc_fallback import MPCFallbacks
 from battery_adv_env.control.mpc_warm import WARM_LAYOUT, WarmStart, kernel_plan, multipliers_of
 from battery_adv_env.control.plan_active_set import identify_active_set
+from battery_adv_env.control.plan_certificate import PlanCertificate
 from battery_adv_env.control.reference import ReferenceProblem
 from battery_adv_env.control.state_sensitivity import FirstActionJacobians, mpc_first_action
 from battery_adv_env.system import InputDrivenSystem
@@ -189,6 +190,7 @@ class MPCController(MPCFallbacks, Controller):
         )
         energy = self.bounds.energy
         self._energy_infeasible = energy is not None and self.bounds.min_energy > energy
+        self._cert = PlanCertificate.of(self.bounds, system.R)
         self._ref: ReferenceProblem | None = None
         self._setup_fast()
 
@@ -208,6 +210,7 @@ class MPCController(MPCFallbacks, Controller):
              self._xhi, self._E, self._kind, self._idx, self._sgn, self._h, self._esg,
              self._fixed),
             self.system.safe_drive(self.horizon),
+            self._cert,
         )  # fmt: skip
 
     def __getstate__(self) -> dict[str, Any]:
@@ -223,6 +226,8 @@ class MPCController(MPCFallbacks, Controller):
     def __setstate__(self, state: dict[str, Any]) -> None:
         """Restore a pickle; a warm start of another array layout (older versions) restarts cold."""
         self.__dict__.update(state)
+        if "_cert" not in state:  # pickled before the feasibility certificate
+            self._cert = PlanCertificate.of(self.bounds, self.system.R)
         if getattr(self._warm, "layout", None) != WARM_LAYOUT:
             self._warm = self._new_warm()
 
@@ -295,8 +300,12 @@ class MPCController(MPCFallbacks, Controller):
         )  # fmt: skip
 
     def _accept(self, out: tuple, x0: np.ndarray, S: np.ndarray) -> Plan:
-        """The plan of a fast solve's result: optimal (its active set kept), else the reference."""
-        if out[0] == qp.CODE_OPTIMAL:
+        """The plan of a fast solve's result: optimal (its active set kept), else the reference.
+
+        "Optimal" needs the KKT test and the feasibility certificate
+        (`battery_adv_env.control.plan_certificate`) on the kernel's violation and cost.
+        """
+        if out[0] == qp.CODE_OPTIMAL and self._cert.passes(out[15], out[14]):
             if self.warm_start:
                 self._warm.record(out)
             return self._plan_from_kernel(out, "optimal")

@@ -1,9 +1,12 @@
 """Fallbacks of `battery_adv_env.control.MPCController`: the reference solver, least violation.
 
-When the fast solver does not return an optimal plan, `MPCFallbacks` lets the
-reference solver (cvxpy + Clarabel) decide; an infeasible problem gets the
-least-violation plan, and when every solver fails the unconstrained plan clipped
-into the box is returned as "inaccurate". A mixin of `MPCController` (it uses the
+When the fast solver does not return a certified optimal plan
+(`battery_adv_env.control.plan_certificate`), `MPCFallbacks` lets the
+reference solver (cvxpy + Clarabel) decide; an infeasible problem (or a
+reference plan that breaks the state bounds) gets the least-violation plan,
+"infeasible" only if that plan's violation exceeds the certificate's tolerance,
+and when every solver fails the unconstrained plan clipped into the box is
+returned as "inaccurate". A mixin of `MPCController` (it uses the
 controller's kernel arrays and reference problem).
 """
 
@@ -27,7 +30,11 @@ class MPCFallbacks:
         sol = self._reference().solve(x0, S)
         solver = "clarabel" if fallback_from is None else "clarabel (fast solver did not converge)"
         if sol.status in ("optimal", "inaccurate"):
-            return self._plan_from_multipliers(x0, S, sol.u, sol.multipliers, sol, solver)
+            plan = self._plan_from_multipliers(x0, S, sol.u, sol.multipliers, sol, solver)
+            if plan.info["violation"] <= self._cert.violation_tol or not self.bounds.has_state:
+                return plan
+            # a plan that breaks the state bounds: phase 1 decides whether any plan meets them
+            return self._least_violation(x0, S, "the reference solver's plan violates the bounds")
         if sol.status == "infeasible" and self.bounds.has_state:
             return self._least_violation(x0, S, "the reference solver found the problem infeasible")
         # without state bounds the problem is feasible (the box is not empty and the budget
@@ -48,7 +55,8 @@ class MPCFallbacks:
             mult["u_upper"], np.vstack([pad, mult["x_lower"]]), np.vstack([pad, mult["x_upper"]]),
             float(mult["energy"]), mult["energy_subgradient"], x, n, self.system.m,
         )  # fmt: skip
-        status = "optimal" if sol.status == "optimal" and kkt <= REFERENCE_KKT_TOL else "inaccurate"
+        certified = kkt <= REFERENCE_KKT_TOL and self._cert.passes(viol, obj)
+        status = "optimal" if sol.status == "optimal" and certified else "inaccurate"
         info = {
             "solver": solver,
             "iterations": int(sol.iterations),
@@ -88,6 +96,11 @@ class MPCFallbacks:
             return self._last_resort(x0, S, f"least-violation fallback failed: {msg}")
         plan = self._finish_fallback(x0, S, u, "least-violation (clarabel)", note)
         plan.info["least_violation"] = msg
+        if plan.info["violation"] <= self._cert.violation_tol:
+            # phase 1 met every bound: the problem is feasible, though no solver certified
+            # its optimum (a Clarabel "infeasible" on a problem feasible only for huge inputs)
+            plan.info["note"] = f"{note}; yet a plan within the bounds exists"
+            return Plan(plan.u, plan.x, "inaccurate", plan.objective, plan.info)
         return plan
 
     def _last_resort(self, x0: np.ndarray, S: np.ndarray, note: str) -> Plan:

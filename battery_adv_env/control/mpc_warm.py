@@ -36,7 +36,7 @@ WARM_ROUNDS = 12
 _F64 = np.dtype(np.float64)
 
 #: Version of `WarmStart`'s array layout; a controller unpickled with another rebuilds it.
-WARM_LAYOUT = 4
+WARM_LAYOUT = 5
 
 
 def multipliers_of(lam, zul, zuu, zxl, zxu, nuE, g) -> dict[str, Any]:
@@ -125,9 +125,14 @@ class WarmStart:
             `battery_adv_env.control.qp.solve_mpc`).
         screen: ``(gain, limit)`` of
             `battery_adv_env.system.InputDrivenSystem.safe_drive` for the horizon.
+        certificate: the controller's
+            `battery_adv_env.control.plan_certificate.PlanCertificate`; a warm
+            plan that fails it is a miss.
     """
 
-    def __init__(self, kernel_args: tuple[Any, ...], screen: tuple[float, float]) -> None:
+    def __init__(
+        self, kernel_args: tuple[Any, ...], screen: tuple[float, float], certificate: Any
+    ) -> None:
         self._fdata, self._idata = qp.pack_problem(*kernel_args, screen)
         T, m = kernel_args[5].shape
         n, p = kernel_args[2].shape
@@ -142,6 +147,7 @@ class WarmStart:
         self._scalar_x0 = n == 1
         k = T * m
         self._views = (slice(0, k), (T, m), slice(4 * k, 4 * k + (T + 1) * n), (T + 1, n))
+        self._limits = (certificate.violation_tol, certificate.cost_limit)
         self.layout = WARM_LAYOUT
 
     def try_plan(self, x0: Any, forecast: Any) -> Plan | None:
@@ -174,7 +180,8 @@ class WarmStart:
         )
         if code == qp.CODE_BAD_INPUT:
             return None  # refused before the rounds: the full checks decide, the state is kept
-        if code != qp.CODE_OPTIMAL or not math.isfinite(obj):
+        vtol, jmax = self._limits
+        if code != qp.CODE_OPTIMAL or not math.isfinite(obj) or viol > vtol or obj > jmax:
             self._valid = False
             return None
         su, shu, sx, shx = self._views
