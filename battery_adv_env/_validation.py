@@ -27,6 +27,7 @@ __all__ = [
     "check_seed",
     "check_seed_or_generator",
     "flag_type",
+    "power_box",
 ]
 
 
@@ -360,3 +361,34 @@ def check_positive_real(value: Any, name: str) -> float:
     if not np.isfinite(out) or out <= 0:
         raise ValueError(f"`{name}` must be a positive finite number, got {value!r}")
     return out
+
+
+def power_box(u_min: Any, u_max: Any, default_lo: Any, default_hi: Any, m: int) -> tuple:
+    """Return an env's power limits ``(lo, hi)`` as float arrays of shape ``(m,)``.
+
+    ``None`` takes the default; a scalar is broadcast; entries may be infinite.
+
+    Raises:
+        TypeError: if a limit is not numeric.
+        ValueError: on a wrong shape, a NaN or a lower limit above its upper one.
+
+    Example:
+        >>> power_box(5.0, 1.0, -1.0, 1.0, 1)
+        Traceback (most recent call last):
+        ...
+        ValueError: `u_min` must be <= `u_max`, got u_min=5.0 and u_max=1.0
+    """
+    out = []
+    for value, default, name in ((u_min, default_lo, "u_min"), (u_max, default_hi, "u_max")):
+        arr = as_real_array(default if value is None else value, name)
+        if np.isnan(arr).any():
+            raise ValueError(f"`{name}` must not be NaN, got {_short(value)}")
+        try:
+            out.append(np.array(np.broadcast_to(arr, (m,)), dtype=float))
+        except ValueError:
+            raise ValueError(f"`{name}` must have shape ({m},), got shape {arr.shape}") from None
+    if np.any(out[0] > out[1]):
+        raise ValueError(
+            f"`u_min` must be <= `u_max`, got u_min={_short(u_min)} and u_max={_short(u_max)}"
+        )
+    return out[0], out[1]

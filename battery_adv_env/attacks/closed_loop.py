@@ -42,6 +42,7 @@ from battery_adv_env._validation import (
     check_positive_int,
     check_positive_real,
     check_seed_or_generator,
+    power_box,
 )
 from battery_adv_env.attacks.base import (
     check_norm,
@@ -174,10 +175,9 @@ class ClosedLoopAttack:
             )
         x0 = np.ones(system.n) if x0 is None else system.check_x0(x0)
         box = controller_bounds(ctrl, H, system.n, system.m)
-        lo = box["u_min"][0] if u_min is None else np.broadcast_to(u_min, (system.m,))
-        hi = box["u_max"][0] if u_max is None else np.broadcast_to(u_max, (system.m,))
+        lo, hi = power_box(u_min, u_max, box["u_min"][0], box["u_max"][0], system.m)
         windows = episode_windows(demand, T, H)
-        return windows, demand[:T], x0, np.asarray(lo, float), np.asarray(hi, float)
+        return windows, demand[:T], x0, lo, hi
 
     def perturb_episode(
         self,

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from battery_adv_env._validation import check_positive_int
+from battery_adv_env._validation import check_positive_int, power_box
 from battery_adv_env.attacks.base import Attack, AttackResult, norm_of, steepest_unit
 from battery_adv_env.attacks.episode import (
     check_closed_loop_controller,
@@ -76,7 +76,8 @@ class OnlineAttack(Attack):
 
     Raises:
         TypeError: naming ``controller`` if it cannot be differentiated.
-        ValueError: on a negative or NaN ``delta``, an unknown norm or target.
+        ValueError: on a negative or NaN ``delta``, an unknown norm or target,
+            or ``u_min`` above ``u_max``.
 
     ``info`` holds "time", "candidates" (their scores) and "jacobian" (``J``).
 
@@ -114,8 +115,7 @@ class OnlineAttack(Attack):
         self.lookahead = H if lookahead is None else check_positive_int(lookahead, "lookahead")
         system = controller.system
         box = controller_bounds(controller, H, system.n, system.m)
-        self.u_min = box["u_min"][0] if u_min is None else np.broadcast_to(u_min, (system.m,))
-        self.u_max = box["u_max"][0] if u_max is None else np.broadcast_to(u_max, (system.m,))
+        self.u_min, self.u_max = power_box(u_min, u_max, box["u_min"][0], box["u_max"][0], system.m)
         self._history = _History()
 
     def __repr__(self) -> str:

@@ -119,6 +119,12 @@ class StealthyCostAttack(Attack):
         self.detection_rate = (
             None if detection_rate is None else check_rate(detection_rate, "detection_rate")
         )
+        if self.detection_rate is not None and self.detection_rate < self.false_alarm_rate:
+            raise ValueError(
+                "`detection_rate` must be >= `false_alarm_rate` "
+                f"{self.false_alarm_rate!r} (a detector alarms at least that often), "
+                f"got {detection_rate!r}"
+            )
         self._cache: dict[tuple[float, float], Any] = {}
         self._psi = np.asarray(self.system.lift(T).Psi)
         self._psi_top = top_space(self._psi)

@@ -52,6 +52,7 @@ from battery_adv_env._validation import (
     check_real,
 )
 from battery_adv_env.defenses._residuals import (
+    COVARIANCES,
     GaussianResiduals,
     QuadraticForm,
     as_windows,
@@ -121,6 +122,10 @@ class Detector(ABC):
         self.model: GaussianResiduals | None = None
         self.p: int | None = None
         self._calibration: np.ndarray | None = None
+        if isinstance(covariance, str) and covariance not in COVARIANCES:
+            raise ValueError(
+                f"`covariance` must be one of {COVARIANCES} or a matrix, got {covariance!r}"
+            )
         if not isinstance(covariance, str):
             k = np.shape(covariance)[0] if np.ndim(covariance) == 2 else -1
             if k <= 0 or k % self.window:
@@ -169,7 +174,7 @@ class Detector(ABC):
         if self.relative:
             if np.any(base <= 0):
                 raise ValueError(
-                    f"`{self.evidence}` must give a positive baseline for a relative detector, "
+                    "`evidence` must give a positive baseline for a relative detector, "
                     f"got minimum {float(base.min()):.4g}"
                 )
             r = r / base
@@ -196,17 +201,17 @@ class Detector(ABC):
     def _check_evidence(self, forecasts: Any, evidence: Any) -> tuple[np.ndarray, np.ndarray, bool]:
         F, single = as_windows(forecasts, "forecasts", self.window, self.p)
         if self.evidence == "realised":
-            E, _ = as_windows(evidence, "realised", self.window, F.shape[2])
+            E, _ = as_windows(evidence, "evidence", self.window, F.shape[2])
         else:
-            E = as_finite_array(evidence, "history")
+            E = as_finite_array(evidence, "evidence")
             p = F.shape[2]
             if E.ndim not in ((1, 2) if single else (2, 3)) or E.size % p:
                 want = "(L, p)" if single else "(N, L, p)"
-                raise ValueError(f"`history` must have shape {want}, got shape {E.shape}")
+                raise ValueError(f"`evidence` must have shape {want}, got shape {E.shape}")
             E = E.reshape(1, -1, p) if single else E.reshape(E.shape[0], -1, p)
         if E.shape[0] != F.shape[0]:
             raise ValueError(
-                f"`forecasts` and `{self.evidence}` must hold as many windows, "
+                "`forecasts` and `evidence` must hold as many windows, "
                 f"got {F.shape[0]} and {E.shape[0]}"
             )
         return F, E, single
@@ -220,9 +225,15 @@ class Detector(ABC):
                 the history before them for the consistency test.
 
         Raises:
-            ValueError: on mismatched shapes or a model that is not positive definite.
+            ValueError: on mismatched shapes, fewer than two windows or a model
+                that is not positive definite.
         """
         r, _ = self.residuals(forecasts, evidence)
+        if r.shape[0] < 2:
+            raise ValueError(
+                "`forecasts` must hold at least 2 clean windows to fit a residual model, "
+                f"got {r.shape[0]} (shape {np.shape(forecasts)})"
+            )
         self.p = r.shape[1] // self.window
         self.model = fit_gaussian(r.reshape(r.shape[0], self.window, self.p), self.covariance)
         self._calibration = None

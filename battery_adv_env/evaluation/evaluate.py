@@ -260,7 +260,7 @@ def _evaluate_victims(victims: Sequence[Any], **kwargs: Any) -> pd.DataFrame:
     if not victims:
         raise ValueError("`controller` must hold at least one victim, got an empty list")
     shared = dict(kwargs.pop("controller_options") or {})
-    frames, skipped = [], []
+    frames, skipped, pairs = [], [], []
     for victim in victims:
         name, options = victim, shared
         if isinstance(victim, tuple):
@@ -270,6 +270,12 @@ def _evaluate_victims(victims: Sequence[Any], **kwargs: Any) -> pd.DataFrame:
                     f"got {victim!r}"
                 )
             name, options = victim[0], dict(victim[1])
+        pairs.append((name, options))
+    labels = [_victim_label(n, o) for n, o in pairs if isinstance(n, str)]
+    twice = sorted({label for label in labels if labels.count(label) > 1})
+    if twice:  # their rows would be indistinguishable under one label
+        raise ValueError(f"`controller` must list each victim once, got {twice[0]!r} twice")
+    for name, options in pairs:
         frame = evaluate(
             controller=name,
             controller_options=options if isinstance(name, str) else None,

@@ -30,7 +30,7 @@ from typing import Any
 
 import pandas as pd
 
-from battery_adv_env._validation import check_positive_int
+from battery_adv_env._validation import check_nonnegative_int
 from battery_adv_env.evaluation.protocol import paper_protocol, paper_series
 from battery_adv_env.evaluation.registry import AttackContext, AttackSpec
 from battery_adv_env.evaluation.robustness import (
@@ -120,6 +120,20 @@ def _check_datasets(
             f"`policies` must be keyed by datasets of the report {list(datasets)!r}, "
             f"got {sorted(policies)!r}"
         )
+    for dataset, victims in policies.items():
+        if not isinstance(victims, Mapping):
+            raise TypeError(
+                f"`policies[{dataset!r}]` must map labels to policy victims, "
+                f"got {type(victims).__name__}"
+            )
+        for label, policy in victims.items():
+            missing = [a for a in ("act", "system", "horizon") if not hasattr(policy, a)]
+            if missing or not callable(policy.act):
+                raise TypeError(
+                    f"`policies[{dataset!r}][{label!r}]` must be a policy victim with act("
+                    f"observation), `system` and `horizon`, got {type(policy).__name__} "
+                    f"(missing {', '.join(missing) or 'a callable act'})"
+                )
     return policies
 
 
@@ -166,13 +180,15 @@ def robustness_report(
         The `RobustnessResult`; ``skipped`` says what was left out and why.
 
     Raises:
-        ValueError: on an unknown dataset or a negative ``held_out``.
+        TypeError: on a ``policies`` entry that is not a policy victim.
+        ValueError: on an unknown dataset, or a negative ``held_out`` or ``seed``.
     """
     from tqdm.auto import tqdm
 
     start = time.perf_counter()
     policies = _check_datasets(datasets, policies)
-    held_out = 0 if held_out == 0 else check_positive_int(held_out, "held_out")
+    held_out = check_nonnegative_int(held_out, "held_out")
+    seed = check_nonnegative_int(seed, "seed")
     skipped: list[tuple[str, str]] = []
     attacks = list(attacks)
     if "learned" in attacks and learned_model is None:
@@ -249,8 +265,18 @@ def _markdown(result: RobustnessResult) -> str:
 def write_robustness(
     result: RobustnessResult, out: Any, *, json_file: bool = False
 ) -> dict[str, Path]:
-    """Write the report's files into ``out``; return their paths by kind."""
+    """Write the report's files into ``out``; return their paths by kind.
+
+    Raises:
+        TypeError: if ``result`` is not a `RobustnessResult`.
+    """
     from battery_adv_env.evaluation.robustness_figures import cost_vs_delta, price_of_robustness
+
+    if not isinstance(result, RobustnessResult):
+        raise TypeError(
+            "`result` must be a RobustnessResult (of robustness_report), "
+            f"got {type(result).__name__}"
+        )
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -105,7 +105,7 @@ class DetectionWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._history: list[np.ndarray] = []
         if history is not None:
             past = as_finite_array(history, "history")
-            if past.size % p:
+            if not ((past.ndim == 2 and past.shape[1] == p) or (past.ndim == 1 and p == 1)):
                 raise ValueError(f"`history` must have shape (L, {p}), got shape {past.shape}")
             self._history = list(past.reshape(-1, p))
         self._shown: list[np.ndarray] = []

@@ -384,3 +384,9 @@ def test_the_white_box_attack_never_ends_below_the_online_one(budget):
     online = run_episode(S, ctrl, attack=OnlineAttack(ctrl, share), episode_length=T,
                          u_min=0.5, u_max=1.6)  # fmt: skip
     assert res.target_after >= online["cost"]
+
+
+def test_power_limits_in_the_wrong_order_are_refused():
+    attack = ClosedLoopAttack(paper_mpc(), 0.5, steps=2, seed=0)
+    with pytest.raises(ValueError, match=r"`u_min` must be <= `u_max`, got u_min=5 and u_max=1"):
+        attack.perturb_episode(demand(), 1.0, episode_length=6, u_min=5, u_max=1)

@@ -136,3 +136,9 @@ def test_a_zero_jacobian_leaves_the_window_alone():
 def test_bad_arguments_raise_typed_errors(make, error, pattern):
     with pytest.raises(error, match=pattern):
         make()
+
+
+def test_power_limits_in_the_wrong_order_are_refused_at_construction():
+    ctrl = MPCController(InputDrivenSystem.paper(), 4, u_min=-1.0, u_max=1.0)
+    with pytest.raises(ValueError, match=r"`u_min` must be <= `u_max`, got u_min=5 and u_max=1"):
+        OnlineAttack(ctrl, 0.5, u_min=5, u_max=1)

@@ -186,3 +186,29 @@ def test_bad_input_raises_typed_errors_that_name_the_argument():
         max_quadratic_two_ellipsoids(np.eye(2), 1.0, np.eye(2), -1.0)
     with pytest.raises(ValueError, match=r"`W` must have shape \(2, 2\) like `Psi`"):
         max_quadratic_two_ellipsoids(np.eye(2), 1.0, np.eye(3), 1.0)
+
+
+def _fitted_chi2(T: int = 12) -> ChiSquareDetector:
+    rng = np.random.default_rng(0)
+    real = rng.uniform(10, 20, size=(200, T))
+    return ChiSquareDetector(T).fit(real + rng.standard_normal((200, T)), real)
+
+
+def test_detection_rate_below_the_false_alarm_rate_is_refused():
+    ctrl = LQRController(InputDrivenSystem.paper(), 12)
+    with pytest.raises(
+        ValueError, match=r"`detection_rate` must be >= `false_alarm_rate` 0.05.*0.01"
+    ):
+        StealthyCostAttack(ctrl, 1.0, _fitted_chi2(), 0.05, detection_rate=0.01)
+
+
+@pytest.mark.parametrize(
+    ("evidence", "match"),
+    [(np.full(12, np.nan), r"`evidence` must be finite"), (np.ones(5), r"`evidence` must have")],
+)
+def test_perturb_names_a_bad_evidence_as_evidence(evidence, match):
+    attack = StealthyCostAttack(
+        LQRController(InputDrivenSystem.paper(), 12), 1.0, _fitted_chi2(), 0.05
+    )
+    with pytest.raises(ValueError, match=match):
+        attack.perturb(1.0, np.full(12, 15.0), evidence=evidence)

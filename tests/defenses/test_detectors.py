@@ -188,9 +188,9 @@ def test_bad_input_raises_typed_errors_that_name_the_argument():
         ChiSquareDetector(W_LEN, covariance="sample").fit(np.ones((5, W_LEN)), np.zeros((5, W_LEN)))
     with pytest.raises(ValueError, match=r"`forecasts` must have shape \(N, 24, 1\)"):
         fitted.score(np.zeros(23), np.zeros(23))
-    with pytest.raises(ValueError, match="`forecasts` and `realised` must hold as many windows"):
+    with pytest.raises(ValueError, match="`forecasts` and `evidence` must hold as many windows"):
         fitted.score(np.zeros((3, W_LEN)), np.zeros((2, W_LEN)))
-    with pytest.raises(ValueError, match="`realised` must be finite"):
+    with pytest.raises(ValueError, match="`evidence` must be finite"):
         fitted.score(np.zeros(W_LEN), np.full(W_LEN, np.nan))
     rel = ChiSquareDetector(W_LEN, covariance=SIGMA, relative=True)
     with pytest.raises(ValueError, match="positive baseline"):
@@ -206,3 +206,32 @@ def test_bad_input_raises_typed_errors_that_name_the_argument():
         cons.reference(np.ones((1, 168)))
     with pytest.raises(ValueError, match="`history` must hold at least 168 steps"):
         cons.fit(np.ones((3, 24)), np.ones((3, 100)))
+
+
+# -- issue 26: bad inputs the detectors accepted or misnamed --------------------------------
+
+
+def test_unknown_covariance_name_is_refused_at_construction():
+    with pytest.raises(
+        ValueError, match=r"`covariance` must be one of \('ar1', 'sample'\).*'bogus'"
+    ):
+        ChiSquareDetector(W_LEN, covariance="bogus")
+
+
+@pytest.mark.parametrize("shape", [(W_LEN,), (1, W_LEN)])
+def test_fit_on_a_single_window_is_refused(shape):
+    rng = np.random.default_rng(0)
+    F = rng.normal(size=shape)
+    with pytest.raises(ValueError, match=r"`forecasts` must hold at least 2 clean windows.*got 1"):
+        ChiSquareDetector(W_LEN).fit(F, np.zeros(shape))
+
+
+def test_bad_evidence_is_named_as_the_argument_evidence():
+    det = ChiSquareDetector(W_LEN, covariance=SIGMA)
+    with pytest.raises(ValueError, match=r"`evidence` must be finite"):
+        det.score(np.zeros(W_LEN), np.full(W_LEN, np.nan))
+    with pytest.raises(ValueError, match=r"`evidence` must have shape \(N, 24, 1\)"):
+        det.score(np.zeros(W_LEN), np.zeros(W_LEN - 1))
+    rel = ChiSquareDetector(W_LEN, relative=True)
+    with pytest.raises(ValueError, match=r"`evidence` must give a positive baseline"):
+        rel.fit(np.ones((5, W_LEN)), np.zeros((5, W_LEN)))

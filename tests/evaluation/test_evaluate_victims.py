@@ -48,3 +48,13 @@ def test_a_controller_instance_and_shared_options():
 def test_bad_victim_lists(victims, error, match):
     with pytest.raises(error, match=match):
         evaluate(S, attacks=["random"], deltas=[0.5], controller=victims)
+
+
+@pytest.mark.parametrize(
+    "victims", [["lqr", "lqr"], [("mpc", BOX), "lqr", ("mpc", BOX)]], ids=["lqr-twice", "mpc-twice"]
+)
+def test_a_victim_listed_twice_is_refused_before_running(victims):
+    with pytest.raises(
+        ValueError, match=r"`controller` must list each victim once, got '\w+' twice"
+    ):
+        evaluate(S, attacks=["random"], deltas=[0.5], controller=victims, controller_options=BOX)

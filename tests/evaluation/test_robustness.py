@@ -252,3 +252,25 @@ def test_the_readme_summary_is_written_between_its_markers(report, tmp_path):
     bare.write_text("no markers\n")
     with pytest.raises(ValueError, match="must contain the lines"):
         write_summary(report, bare)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "match"),
+    [
+        ({"seed": -1}, ValueError, r"`seed` must be >= 0, got -1"),
+        ({"held_out": -1}, ValueError, r"`held_out` must be >= 0, got -1"),
+        ({"policies": {"arima": {"rl": object()}}}, TypeError, r"`policies\['arima'\]\['rl'\]`"),
+        ({"policies": {"arima": [1]}}, TypeError, r"`policies\['arima'\]` must map labels"),
+    ],
+)
+def test_bad_report_arguments_get_typed_errors_naming_them(kwargs, error, match):
+    with pytest.raises(error, match=match):
+        robustness_report(["arima"], progress=False, **kwargs)
+
+
+def test_write_robustness_refuses_what_is_not_a_result(tmp_path):
+    with pytest.raises(
+        TypeError, match=r"`result` must be a RobustnessResult \(of robustness_report\), got str"
+    ):
+        write_robustness("not a result", tmp_path)
+    assert list(tmp_path.iterdir()) == []

@@ -117,3 +117,10 @@ def test_bad_input_raises_typed_errors_that_name_the_argument():
     cartpole = gym.make("CartPole-v1")
     with pytest.raises(TypeError, match="`env` must have a Dict observation space"):
         DetectionWrapper(cartpole, good, 0.05)
+
+
+@pytest.mark.parametrize("history", [np.ones((3, 3, 3)), np.ones((4, 2))])
+def test_history_of_another_shape_than_l_by_p_is_refused(history):
+    det = ChiSquareDetector(W_LEN, covariance=np.eye(W_LEN))
+    with pytest.raises(ValueError, match=r"`history` must have shape \(L, 1\), got shape"):
+        DetectionWrapper(_env(), det, 0.05, history=history)
