@@ -116,20 +116,46 @@ def env_id_type(kind: str) -> Callable[[str], str]:
     return parse
 
 
+def _check_partners(args: argparse.Namespace) -> None:
+    """Refuse flags that would do nothing without their partner (before any training).
+
+    Raises:
+        ValueError: naming the flags.
+    """
+    if hasattr(args, "trainer"):  # train-adversary
+        if args.settings is not None and not args.report:
+            raise ValueError("--settings needs --report (it picks the report's settings)")
+        if args.trainer == "teacher" and args.algo is not None:
+            raise ValueError(
+                f"--algo {args.algo} does not apply to --trainer teacher (it clones a teacher)"
+            )
+        return
+    if not (args.adversarial or args.report):
+        for flag, value in (("--delta-max", args.delta_max), ("--p-attack", args.p_attack)):
+            if value is not None:
+                raise ValueError(f"{flag} needs --adversarial or --report (adversarial training)")
+
+
 def _cmd_train_adversary(args: argparse.Namespace) -> int:
     from agents.adversary import train_adversary
     from agents.report import adversary_report
 
+    _check_partners(args)
+    args.algo = args.algo or "ppo"
+
     common = dict(seed=args.seed, threads=args.threads, progress=not args.no_progress)
     if args.report:
-        report = adversary_report(
-            args.out,
-            settings=args.settings,
-            timesteps=args.timesteps,
-            algo=args.algo,
-            data_path=args.data,
-            **common,
-        )
+        from battery_adv_env.evaluation.results_dir import flag_settings, results_dir
+
+        with results_dir(args.out, "battery-adv train-adversary", flag_settings(args)) as work:
+            report = adversary_report(
+                work,
+                settings=args.settings,
+                timesteps=args.timesteps,
+                algo=args.algo,
+                data_path=args.data,
+                **common,
+            )
         sys.stdout.write(report["markdown"])
         return 0
     if args.trainer == "teacher":
@@ -176,17 +202,25 @@ def _cmd_train_controller(args: argparse.Namespace) -> int:
     from agents.controller_training import train_controller
     from agents.transfer import controller_report
 
+    _check_partners(args)
+    args.algo = args.algo or "ppo"
     common = dict(seed=args.seed, threads=args.threads, progress=not args.no_progress)
-    augmentation = {"delta_max": args.delta_max, "p_attack": args.p_attack}
+    augmentation = {
+        "delta_max": 3.0 if args.delta_max is None else args.delta_max,
+        "p_attack": 0.5 if args.p_attack is None else args.p_attack,
+    }
     if args.report:
-        report = controller_report(
-            args.out,
-            timesteps=args.timesteps,
-            algo=args.algo,
-            deltas=args.deltas,
-            adversarial=augmentation,
-            **common,
-        )
+        from battery_adv_env.evaluation.results_dir import flag_settings, results_dir
+
+        with results_dir(args.out, "battery-adv train-controller", flag_settings(args)) as work:
+            report = controller_report(
+                work,
+                timesteps=args.timesteps,
+                algo=args.algo,
+                deltas=args.deltas,
+                adversarial=augmentation,
+                **common,
+            )
         sys.stdout.write(report["markdown"])
         return 0
     result = train_controller(
@@ -206,7 +240,7 @@ def _cmd_train_controller(args: argparse.Namespace) -> int:
 
 def _add_common(parser: argparse.ArgumentParser, default_steps: int, episodes: int) -> None:
     """The flags both commands share."""
-    parser.add_argument("--algo", choices=ALGOS, default="ppo")
+    parser.add_argument("--algo", choices=ALGOS, default=None, help="SB3 algorithm (default ppo)")
     parser.add_argument(
         "--timesteps", type=_POSITIVE, default=None, help=f"steps (>= 1, default {default_steps})"
     )
@@ -300,13 +334,13 @@ def _add_controller_parser(subparsers: Any) -> None:
     ctl.add_argument(
         "--delta-max",
         type=_POSITIVE_FLOAT,
-        default=3.0,
+        default=None,
         help="largest per-window budget of adversarial training (> 0, default 3)",
     )
     ctl.add_argument(
         "--p-attack",
         type=_PROBABILITY,
-        default=0.5,
+        default=None,
         help="share of attacked training episodes (in [0, 1], default 0.5)",
     )
     ctl.set_defaults(func=_cmd_train_controller)

@@ -253,6 +253,8 @@ class RLController:
         self.model_path: Path | None = None
         if isinstance(model, (str, Path)):
             self.model_path = Path(model)
+            if not self.model_path.is_file():
+                raise FileNotFoundError(f"`model` file {str(self.model_path)!r} does not exist")
             if metadata is None:
                 file = self.model_path.with_suffix(".json")
                 if not file.is_file():
@@ -282,6 +284,13 @@ class RLController:
             from agents._extras import load_model
 
             model = load_model(self.model_path, meta["algo"])
+            want = (int(spaces.flatdim(self.normalizer.space)),)
+            got = tuple(getattr(getattr(model, "observation_space", None), "shape", want) or want)
+            if got != want:
+                raise ValueError(
+                    f"`model` file {str(self.model_path)!r} reads observations of shape {got}, "
+                    f"but its metadata's env gives {want}: a model of another env"
+                )
         self.model = model
         self._network = NetworkCache()
 

@@ -32,6 +32,12 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
+    if args.only is not None and not args.only.strip():
+        raise ValueError(f"--only must name part of a benchmark, got {args.only!r}")
+    if args.readme:  # before the (long) run, not after it
+        from battery_adv_env.evaluation.readme import check_readme
+
+        check_readme(args.readme, SOLVER_MARKERS if args.solvers else BENCH_MARKERS)
     if args.solvers:
         return _bench_solvers(args)
     from battery_adv_env.bench import format_rows, run_benchmarks

@@ -115,3 +115,37 @@ def test_ctrl_c_exits_130_without_a_traceback(capsys, monkeypatch):
     monkeypatch.setattr(demo, "run_demo", interrupted)
     assert main(["demo"]) == 130
     assert _one_error_line(capsys) == "battery-adv: interrupted"
+
+
+# -- issue 26: bench checks what it can before the (long) work --------------------------
+
+
+def _fail_if_run(*args, **kwargs):
+    raise AssertionError("the benchmark ran before its flags were checked")
+
+
+@pytest.mark.parametrize("only", ["", "   "])
+def test_bench_only_empty_is_refused(capsys, monkeypatch, only):
+    import battery_adv_env.bench as bench
+
+    monkeypatch.setattr(bench, "run_benchmarks", _fail_if_run)
+    assert main(["bench", "--only", only]) == 2
+    assert "--only must name part of a benchmark" in _one_error_line(capsys)
+
+
+@pytest.mark.parametrize("solvers", [True, False])
+@pytest.mark.parametrize("content", [None, "# a README without markers\n"])
+def test_bench_readme_is_checked_before_the_run(capsys, monkeypatch, tmp_path, solvers, content):
+    import battery_adv_env.bench as bench
+    import battery_adv_env.bench.solvers as solver_bench
+
+    monkeypatch.setattr(bench, "run_benchmarks", _fail_if_run)
+    monkeypatch.setattr(solver_bench, "bench_solvers", _fail_if_run)
+    readme = tmp_path / "README.md"
+    if content is not None:
+        readme.write_text(content)
+    argv = ["bench", *(["--solvers"] if solvers else []), "--readme", str(readme)]
+    assert main(argv) == 2
+    line = _one_error_line(capsys)
+    assert f"--readme {readme}" in line
+    assert ("does not exist" if content is None else "must contain the lines") in line

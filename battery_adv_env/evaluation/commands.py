@@ -33,7 +33,7 @@ from battery_adv_env.evaluation.run_series import WINDOWS, build_series
 from battery_adv_env.evaluation.series import SeriesSet
 from battery_adv_env.evaluation.victims import CONTROLLERS
 
-__all__ = ["add_experiment_commands", "key_value"]
+__all__ = ["add_experiment_commands", "check_flag_partners", "key_value"]
 
 _SUMMARY_COLUMNS = [
     "controller",
@@ -167,6 +167,43 @@ def _build_series(args: argparse.Namespace, dataset: str) -> SeriesSet:
         ) from exc
 
 
+def check_flag_partners(args: argparse.Namespace, command: str) -> None:
+    """Refuse flags that would do nothing without their partner (one line naming them).
+
+    Checked before any work starts: ``--regions`` needs PJM windows other than
+    the paper's; for ``evaluate``, ``--robust-delta`` needs ``--controller
+    robust_mpc``, ``--closed-loop-horizon`` needs ``--closed-loop`` and
+    ``--u-min`` must not exceed ``--u-max``.
+
+    Raises:
+        ValueError: naming the flags.
+    """
+    from battery_adv_env.data.pjm import REGIONS
+
+    datasets = args.datasets if command == "reproduce" else [args.dataset]
+    if args.regions:
+        unknown = [r for r in args.regions if r != "all" and r not in REGIONS]
+        if unknown:
+            raise ValueError(
+                f"--regions {unknown[0]}: not a PJM region (one of {', '.join(REGIONS)}, or all)"
+            )
+        if "pjm" not in datasets or args.windows == "paper":
+            raise ValueError(
+                f"--regions {' '.join(args.regions)} needs --dataset pjm with --windows year "
+                "or all (the paper's windows are AEP's)"
+            )
+    if args.closed_loop_horizon is not None and not args.closed_loop:
+        raise ValueError("--closed-loop-horizon needs --closed-loop (it sets its planning window)")
+    if command != "evaluate":
+        return
+    if args.robust_delta is not None and args.controller != "robust_mpc":
+        raise ValueError(
+            f"--robust-delta needs --controller robust_mpc (got --controller {args.controller})"
+        )
+    if args.u_min is not None and args.u_max is not None and args.u_min > args.u_max:
+        raise ValueError(f"--u-min {args.u_min:g} must be <= --u-max {args.u_max:g}")
+
+
 def _series_from_args(args: argparse.Namespace, datasets: Sequence[str]) -> dict[str, SeriesSet]:
     """Return the series that replace the paper's (none when the paper's are asked for)."""
     out = {}
@@ -184,7 +221,7 @@ def _check_attacks(names: Sequence[str], allow_import: bool) -> None:
     for name in names:
         try:
             get_attack(name, allow_import=allow_import)
-        except ValueError as exc:
+        except (ValueError, TypeError) as exc:
             raise ValueError(f"--attacks {name}: {exc}") from exc
 
 
@@ -206,33 +243,42 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         summary_json,
     )
 
+    check_flag_partners(args, "reproduce")
+    if args.readme:
+        from battery_adv_env.evaluation.readme import check_readme
+
+        check_readme(args.readme)
     _check_attacks(args.attacks or (), args.allow_import)
     datasets = args.datasets
     series = _series_from_args(args, datasets)
+    from battery_adv_env.evaluation.results_dir import flag_settings, relocate, results_dir
+
     client = _client(args.scheduler)
     try:
-        results = reproduce(
-            args.out,
-            figures=not args.no_figures,
-            series=series,
-            datasets=datasets,
-            data_path=args.data,
-            norm=args.norm,
-            method=args.method,
-            steps=args.steps if args.method != "fgsm" else 1,
-            extra_attacks=tuple(args.attacks or ()),
-            attack_options=dict(args.attack_option),
-            closed_loop=args.closed_loop,
-            closed_loop_horizon=args.closed_loop_horizon,
-            robust_delta=args.robust_delta,
-            n_jobs=args.n_jobs,
-            client=client,
-            progress=not args.no_progress,
-            allow_import=args.allow_import,
-        )
+        with results_dir(args.out, "battery-adv reproduce", flag_settings(args)) as work:
+            results = reproduce(
+                work,
+                figures=not args.no_figures,
+                series=series,
+                datasets=datasets,
+                data_path=args.data,
+                norm=args.norm,
+                method=args.method,
+                steps=args.steps if args.method != "fgsm" else 1,
+                extra_attacks=tuple(args.attacks or ()),
+                attack_options=dict(args.attack_option),
+                closed_loop=args.closed_loop,
+                closed_loop_horizon=args.closed_loop_horizon,
+                robust_delta=args.robust_delta,
+                n_jobs=args.n_jobs,
+                client=client,
+                progress=not args.no_progress,
+                allow_import=args.allow_import,
+            )
     finally:
         if client is not None:
             client.close()
+    files = relocate(results.files, work, args.out)
     _report_skipped("reproduce", results.skipped)
     if args.readme:
         image_dir = Path(os.path.relpath(Path(args.out), Path(args.readme).resolve().parent))
@@ -242,7 +288,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     else:
         lines = comparison_markdown(comparison_table(results))
         sys.stdout.write("\n".join(lines) + "\n")
-        sys.stdout.write(f"\nwrote {', '.join(str(p) for p in results.files.values())}\n")
+        sys.stdout.write(f"\nwrote {', '.join(str(p) for p in files.values())}\n")
     return 0
 
 
@@ -252,15 +298,27 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from battery_adv_env.evaluation.protocol import paper_protocol
     from battery_adv_env.evaluation.stats import summarize
 
+    check_flag_partners(args, "evaluate")
     _check_attacks(args.attacks, args.allow_import)
     data = _build_series(args, args.dataset)
     proto = paper_protocol(seed=args.seed).datasets[args.dataset]
+    T = data.values.shape[1]
+    if args.closed_loop and args.closed_loop_horizon is not None and args.closed_loop_horizon > T:
+        raise ValueError(
+            f"--closed-loop-horizon {args.closed_loop_horizon} must be <= the series' "
+            f"length {T} (--dataset {args.dataset})"
+        )
     options = None
     if args.controller in ("mpc", "robust_mpc"):
         options = {
             "u_min": proto.u_min if args.u_min is None else args.u_min,
             "u_max": proto.u_max if args.u_max is None else args.u_max,
         }
+        if options["u_min"] > options["u_max"]:  # one flag against the other's default
+            raise ValueError(
+                f"--u-min {options['u_min']:g} must be <= --u-max {options['u_max']:g} "
+                "(the default of a flag not given is the paper's)"
+            )
     if args.controller == "robust_mpc":
         if args.robust_delta is None:
             raise ValueError("`--controller robust_mpc` needs `--robust-delta` (its radius)")
@@ -291,8 +349,14 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             client.close()
     _report_skipped("evaluate", frame.attrs.get("skipped", []))
     if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        frame.to_csv(args.out, index=False)
+        from battery_adv_env.evaluation.results_dir import flag_settings, write_file_atomic
+
+        write_file_atomic(
+            args.out,
+            lambda tmp: frame.to_csv(tmp, index=False),
+            "battery-adv evaluate",
+            flag_settings(args),
+        )
     summary = summarize(frame, seed=args.seed)
     if args.json:
         sys.stdout.write(summary.to_json(orient="records", indent=2) + "\n")

@@ -5,10 +5,34 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-__all__ = ["README_MARKERS", "update_readme"]
+__all__ = ["README_MARKERS", "check_readme", "update_readme"]
 
 #: The README lines between which `update_readme` writes the results section.
 README_MARKERS = ("<!-- results:start -->", "<!-- results:end -->")
+
+
+def check_readme(
+    path: str | os.PathLike[str], markers: tuple[str, str] = README_MARKERS, flag: str = "--readme"
+) -> Path:
+    """Check, before a long run, that `update_readme` will be able to write into ``path``.
+
+    Raises:
+        ValueError: naming ``flag`` if the file is missing or lacks either marker.
+
+    Example:
+        >>> check_readme("no/such/README.md")
+        Traceback (most recent call last):
+        ...
+        ValueError: --readme no/such/README.md: the file does not exist
+    """
+    file = Path(path)
+    if not file.is_file():
+        raise ValueError(f"{flag} {path}: the file does not exist")
+    text = file.read_text(encoding="utf-8")
+    begin, end = markers
+    if begin not in text or end not in text:
+        raise ValueError(f"{flag} {path}: the file must contain the lines {begin!r} and {end!r}")
+    return file
 
 
 def update_readme(
@@ -46,5 +70,7 @@ def update_readme(
     new = f"{head}{begin}\n{section.rstrip()}\n{end}{tail}"
     if new == text:
         return False
-    file.write_text(new, encoding="utf-8")
+    tmp = file.with_name(f".{file.name}.tmp")  # a whole file or the old one, never half
+    tmp.write_text(new, encoding="utf-8")
+    os.replace(tmp, file)
     return True

@@ -332,7 +332,8 @@ def get_attack(name: str | AttackSpec, *, allow_import: bool = False) -> AttackS
         The spec.
 
     Raises:
-        TypeError: if ``name`` is neither a string nor an `AttackSpec`.
+        TypeError: if ``name`` is neither a string nor an `AttackSpec`, or the imported
+            object is neither an `AttackSpec` nor callable.
         AttackImportNotAllowedError: for a ``"module:callable"`` name without
             ``allow_import`` (a `ValueError`; nothing is imported).
         ValueError: if the name is unknown or the import fails.
@@ -367,6 +368,11 @@ def get_attack(name: str | AttackSpec, *, allow_import: bool = False) -> AttackS
         obj = getattr(importlib.import_module(module_name), attr)
     except (ImportError, AttributeError) as exc:
         raise ValueError(f"`attack` {name!r} could not be imported: {exc}") from exc
+    if not (isinstance(obj, AttackSpec) or callable(obj)):
+        raise TypeError(
+            f"`attack` {name!r} must name an AttackSpec or a factory callable, "
+            f"got {type(obj).__name__}"
+        )
     return obj if isinstance(obj, AttackSpec) else AttackSpec(name, obj, attr)
 
 

@@ -12,14 +12,31 @@ __all__ = ["add_robustness_command"]
 
 
 def _cmd_robustness(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from battery_adv_env.evaluation.robustness_report import robustness_report, write_robustness
 
+    if args.readme:  # before the run, not after it
+        from battery_adv_env.evaluation.readme import check_readme
+        from battery_adv_env.evaluation.robustness_summary import SUMMARY_MARKERS
+
+        check_readme(args.readme, SUMMARY_MARKERS)
+    if args.learned_model is not None and not Path(args.learned_model).is_file():
+        raise ValueError(f"--learned-model {args.learned_model}: the file does not exist")
     models = {"rl": args.rl_model, "rl_adv": args.rl_adv_model}
     policies = None
     if any(models.values()):
         if args.load_policies is None:
             raise ValueError("`--rl-model` needs the agents package (pip install -e '.[rl]')")
-        policies = args.load_policies(models)
+        policies = {}
+        flags = {"rl": "--rl-model", "rl_adv": "--rl-adv-model"}
+        for label, path in models.items():
+            try:  # one file at a time, so that an error names its flag and file
+                loaded = args.load_policies({label: path})
+            except (OSError, ValueError, TypeError) as exc:
+                raise ValueError(f"{flags[label]} {path}: {exc}") from exc
+            for dataset, victims in loaded.items():
+                policies.setdefault(dataset, {}).update(victims)
         policies = {k: v for k, v in policies.items() if k in args.datasets}
     result = robustness_report(
         args.datasets,
@@ -31,7 +48,11 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
         learned_model=args.learned_model,
         progress=not args.no_progress,
     )
-    files = write_robustness(result, args.out, json_file=args.json)
+    from battery_adv_env.evaluation.results_dir import flag_settings, relocate, results_dir
+
+    with results_dir(args.out, "battery-adv robustness", flag_settings(args)) as work:
+        files = write_robustness(result, work, json_file=args.json)
+    files = relocate(files, work, args.out)
     if args.readme:
         from battery_adv_env.evaluation.robustness_summary import write_summary
 

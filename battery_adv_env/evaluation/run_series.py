@@ -58,7 +58,7 @@ def build_series(
 
     Raises:
         TypeError: if ``year``, ``stride``, ``limit`` or ``arima_count`` is not an integer.
-        ValueError: on an unknown dataset or windows setting, ``stride``,
+        ValueError: on an unknown dataset, region or windows setting, ``stride``,
             ``limit``, ``arima_count`` or ``year`` below 1, or if no region
             covers the period.
 
@@ -74,6 +74,14 @@ def build_series(
         raise ValueError(f"`dataset` must be 'arima' or 'pjm', got {dataset!r}")
     if windows not in WINDOWS:
         raise ValueError(f"`windows` must be one of {WINDOWS}, got {windows!r}")
+    from battery_adv_env.data.pjm import REGIONS
+
+    unknown = [r for r in regions or () if r != "all" and r not in REGIONS]
+    if unknown:
+        raise ValueError(
+            f"`regions` must be PJM region codes ({', '.join(REGIONS)}) or 'all', "
+            f"got {unknown[0]!r}"
+        )
     if windows == "paper":
         return paper_series("pjm", data_path=data_path)
     year = check_positive_int(year, "year")

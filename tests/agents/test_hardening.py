@@ -293,3 +293,21 @@ def test_the_teacher_trainer_refuses_a_one_shot_id_in_one_line(capsys, tmp_path)
     assert "the teacher needs a sequential adversary env" in line
     assert _run(["train-adversary", "--trainer", "pgd"]) == 2
     assert "--trainer" in _one_line(capsys)
+
+
+@pytest.mark.parametrize(
+    ("argv", "says"),
+    [
+        (["train-controller", "--delta-max", "3"], "--delta-max needs --adversarial or --report"),
+        (["train-controller", "--p-attack", "0.7"], "--p-attack needs --adversarial or --report"),
+        (["train-adversary", "--settings", "arima-lqr-cost"], "--settings needs --report"),
+        (
+            ["train-adversary", "--trainer", "teacher", "--algo", "sac"],
+            "--algo sac does not apply to --trainer teacher",
+        ),
+    ],
+)
+def test_flags_without_their_partner_are_refused_before_training(capsys, tmp_path, argv, says):
+    assert _run([*argv, "--out", str(tmp_path / "run"), "--no-progress"]) == 2
+    assert says in _one_line(capsys)
+    assert not (tmp_path / "run").exists()

@@ -56,5 +56,46 @@ def test_a_missing_model_is_one_line_with_exit_2(capsys, tmp_path):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2
     assert len(err) == 1
-    assert "none.json" in err[0]
+    assert "--rl-model" in err[0]
+    assert "none.zip' does not exist" in err[0]
     assert "robustness" in err[0]
+
+
+def _one_line(capsys) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert "Traceback" not in err[0]
+    return err[0]
+
+
+@pytest.mark.parametrize("flag", ["--rl-model", "--rl-adv-model"])
+def test_a_missing_model_file_names_the_flag_and_the_zip(flag, tmp_path, capsys):
+    missing = tmp_path / "missing.zip"
+    argv = ["robustness", "--datasets", "arima", flag, str(missing), "--out", str(tmp_path / "o")]
+    assert main([*argv, "--no-progress"]) == 2
+    line = _one_line(capsys)
+    assert f"{flag} {missing}: `model` file '{missing}' does not exist" in line
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_model_whose_metadata_describes_another_env_names_the_file_and_flag(
+    run, tmp_path, capsys
+):
+    meta = json.loads(run.model_path.with_suffix(".json").read_text())
+    meta["window"] = int(meta["window"]) + 2  # the env of the metadata gives 2 more entries
+    model = tmp_path / "model.zip"
+    model.write_bytes(run.model_path.read_bytes())
+    (tmp_path / "model.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match=r"`model` file .*model\.zip' reads observations of shape"):
+        RLController(model)
+    argv = ["robustness", "--datasets", "arima", "--rl-model", str(model), "--no-progress"]
+    assert main([*argv, "--out", str(tmp_path / "o")]) == 2
+    line = _one_line(capsys)
+    assert f"--rl-model {model}:" in line
+    assert "a model of another env" in line
+
+
+def test_a_missing_learned_model_names_the_flag(tmp_path, capsys):
+    argv = ["robustness", "--learned-model", str(tmp_path / "nope.zip"), "--no-progress"]
+    assert main([*argv, "--out", str(tmp_path / "o")]) == 2
+    assert "--learned-model" in _one_line(capsys)

@@ -188,3 +188,76 @@ def test_cli_prints_one_line_per_skipped_attack(lqr_only, tmp_path, capsys):
         "battery-adv reproduce: skipped lqr_only for victim mpc (arima): "
         "lqr_only has no model for victim MPCController"
     ]
+
+
+# -- issue 26: flags that did nothing, or named the wrong thing ------------------------------
+
+
+@pytest.mark.parametrize(
+    ("argv", "match"),
+    [
+        (
+            ["evaluate", "--dataset", "pjm", "--regions", "ATLANTIS"],
+            "--regions ATLANTIS: not a PJM",
+        ),
+        (["evaluate", "--dataset", "pjm", "--regions", "AEP", "ATLANTIS"], "--regions ATLANTIS"),
+        (["evaluate", "--dataset", "pjm", "--regions", "AEP"], "--regions AEP needs --dataset pjm"),
+        (["reproduce", "--regions", "COMED"], "--regions COMED needs --dataset pjm with --windows"),
+        (
+            ["evaluate", "--controller", "lqr", "--robust-delta", "1"],
+            "--robust-delta needs --controller robust_mpc (got --controller lqr)",
+        ),
+        (["evaluate", "--closed-loop-horizon", "5"], "--closed-loop-horizon needs --closed-loop"),
+        (["evaluate", "--u-min", "9", "--u-max", "3"], "--u-min 9 must be <= --u-max 3"),
+    ],
+)
+def test_flags_without_their_partner_are_one_line_naming_them(argv, match, capsys):
+    assert _run([*argv, "--no-progress"]) == 2
+    assert match in _one_line(capsys)
+
+
+def test_closed_loop_horizon_longer_than_the_series_names_the_flag(capsys):
+    argv = [*EVALUATE, "--closed-loop", "--closed-loop-horizon", "500"]
+    assert _run(argv) == 2
+    assert "--closed-loop-horizon 500 must be <= the series' length 50" in _one_line(capsys)
+
+
+def test_u_min_above_the_default_u_max_names_the_flags(capsys):
+    assert _run([*EVALUATE, "--u-min", "1e6"]) == 2
+    assert "--u-min 1e+06 must be <= --u-max" in _one_line(capsys)
+
+
+def test_a_module_attribute_that_is_not_callable_names_the_flag(capsys):
+    argv = [*EVALUATE, "--attacks", "battery_adv_env:__version__", "--allow-import"]
+    assert _run(argv) == 2
+    err = _one_line(capsys)
+    assert "--attacks battery_adv_env:__version__" in err
+    assert "must name an AttackSpec or a factory callable, got str" in err
+
+
+def test_reproduce_readme_without_markers_fails_before_the_run(tmp_path, capsys):
+    readme = tmp_path / "README.md"
+    readme.write_text("# no markers\n")
+    out = tmp_path / "res"
+    assert _run(["reproduce", "--out", str(out), "--readme", str(readme), "--no-progress"]) == 2
+    assert "--readme" in _one_line(capsys)
+    assert not out.exists()
+
+
+def test_evaluate_out_is_written_whole_with_a_manifest(tmp_path, capsys):
+    out = tmp_path / "sub" / "rows.csv"
+    argv = [*EVALUATE, "--controller", "lqr", "--attacks", "random", "--deltas", "0.5"]
+    assert _run([*argv, "--out", str(out)]) == 0
+    import json
+
+    import pandas as pd
+
+    frame = pd.read_csv(out)
+    assert len(frame) == 4  # 2 series x (original + random)
+    meta = json.loads((tmp_path / "sub" / "rows.csv.manifest.json").read_text())
+    assert meta["complete"] is True
+    assert meta["settings"]["controller"] == "lqr"
+    assert sorted(p.name for p in (tmp_path / "sub").iterdir()) == [
+        "rows.csv",
+        "rows.csv.manifest.json",
+    ]
