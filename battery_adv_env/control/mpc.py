@@ -114,11 +114,15 @@ class MPCController(MPCFallbacks, Controller):
 
     `plan` never raises on a valid input and never prints. Its status is
     "optimal" (fast solver: KKT residual <= 1e-8; Clarabel: optimal with KKT
-    residual <= 1e-6), "inaccurate" (only a less accurate solution was found)
-    or "infeasible". The KKT residual (``info["kkt_residual"]``) is the largest
-    of: the stationarity residual over ``max(1, largest term of the stationarity
-    equations)``, the primal violation over ``max(1, largest |u|, |x| or bound)``,
-    the complementarity products over the product of both scales, negative
+    residual <= 1e-6; both: the feasibility certificate of
+    `battery_adv_env.control.plan_certificate`, so an optimal plan meets every
+    bound to ``1e-8`` of the bounds' scale), "inaccurate" (only a less
+    accurate solution was found, or a feasible plan no solver certified) or
+    "infeasible" (the least violation exceeds that tolerance). The KKT
+    residual (``info["kkt_residual"]``) is the largest of: the stationarity
+    residual over ``max(1, largest term of the stationarity equations)``, the
+    primal violation over ``max(1, largest |u|, |x| or bound)``, the
+    complementarity products over the product of both scales, negative
     multipliers, and ``|g| - 1`` for the budget's subgradient.
     An infeasible problem (state bounds a forecast makes unreachable, or an
     input box whose least energy exceeds the budget) gets the least-violation

@@ -9,13 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linprog
 
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.control import MPCController
-from tests.strategies import systems
 
 T = 21
 
@@ -140,25 +139,42 @@ def certified_feasible(plan, system, x0, S, x_max, u_lo, u_hi) -> None:
     assert np.all(plan.u <= u_hi + 1e-9)
 
 
+def drawn_instance(seed: int, n: int, m: int, p: int):
+    """A random system of the given sizes (open-loop spectral radius 0.3 .. 1.1), x0 and S."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(n, n))
+    A *= rng.uniform(0.3, 1.1) / max(abs(np.linalg.eigvals(A)))
+    B, C = rng.normal(size=(n, m)), rng.normal(size=(n, p))
+    G, H = rng.normal(size=(n, n)), rng.normal(size=(m, m))
+    system = InputDrivenSystem(A, B, C, G @ G.T + 0.1 * np.eye(n), H @ H.T + 0.1 * np.eye(m))
+    return system, rng
+
+
 @settings(max_examples=60, deadline=None)
 @given(
-    systems(max_dim=2),
+    st.integers(0, 2**32 - 1),
+    st.sampled_from([(2, 1, 2), (1, 1, 1), (2, 2, 1)]),
     st.one_of(st.none(), st.floats(0.2, 2.0)),
     st.floats(0.05, 3.0),
     st.floats(0.2, 3.0),
 )
-def test_status_agrees_with_the_lp_feasibility_oracle(sys_rng, ub, xm, spread):
-    """Random state-bounded problems, with or without an input box.
+@example(101, (2, 1, 2), None, 1.0, 1.0)  # "optimal" with inputs ~4e16 before the certificate
+@example(392, (2, 1, 2), None, 1.0, 1.0)  # "optimal", violation 0.037, before the certificate
+def test_status_agrees_with_the_lp_feasibility_oracle(seed, dims, ub, xm, spread):
+    """Random state-bounded problems (T = 21), with or without an input box.
 
     "optimal" => LP-feasible and within the bounds; the LP's strict margin of
     either sign fixes whether the status is "infeasible". Without a box the
     margin is the supremum over all inputs (see `unboxed_margin`) when it is
     reached by inputs below 1e6; otherwise only the first implication is tested.
+    The examples are the issue's kind of instance (`random_instance` with ``xm
+    = spread = 1`` draws the same system, x0 and forecast).
     """
-    system, rng = sys_rng
+    system, rng = drawn_instance(seed, *dims)
     x0 = rng.normal(size=system.n)
     S = spread * rng.normal(size=(T, system.p))
-    x_max = xm * rng.uniform(0.5, 1.5, size=system.n)
+    rng.uniform(0.2, 2.0)
+    x_max = xm * rng.uniform(0.1, 3.0, size=system.n)
     box = {} if ub is None else {"u_min": -ub, "u_max": ub}
     ctrl = MPCController(system, T, x_max=x_max, **box)
     plan = ctrl.plan(x0, S)
