@@ -26,6 +26,7 @@ from battery_adv_env.control.base import Controller, Plan
 from battery_adv_env.control.mpc.batch import PlanBatch, plan_batch
 from battery_adv_env.control.mpc.batch_act import act_batch
 from battery_adv_env.control.mpc.bounds import make_bounds
+from battery_adv_env.control.mpc.certificate import PlanCertificate
 from battery_adv_env.control.mpc.data import kernel_data
 from battery_adv_env.control.mpc.fallback import MPCFallbacks
 from battery_adv_env.control.mpc.warm_start import (
@@ -118,11 +119,15 @@ class MPCController(MPCFallbacks, Controller):
 
     `plan` never raises on a valid input and never prints. Its status is
     "optimal" (fast solver: KKT residual <= 1e-8; Clarabel: optimal with KKT
-    residual <= 1e-6), "inaccurate" (only a less accurate solution was found)
-    or "infeasible". The KKT residual (``info["kkt_residual"]``) is the largest
-    of: the stationarity residual over ``max(1, largest term of the stationarity
-    equations)``, the primal violation over ``max(1, largest |u|, |x| or bound)``,
-    the complementarity products over the product of both scales, negative
+    residual <= 1e-6; both: the feasibility certificate of
+    `battery_adv_env.control.mpc.certificate`, so an optimal plan meets every
+    bound to ``1e-8`` of the bounds' scale), "inaccurate" (only a less
+    accurate solution was found, or a feasible plan no solver certified) or
+    "infeasible" (the least violation exceeds that tolerance). The KKT
+    residual (``info["kkt_residual"]``) is the largest of: the stationarity
+    residual over ``max(1, largest term of the stationarity equations)``, the
+    primal violation over ``max(1, largest |u|, |x| or bound)``, the
+    complementarity products over the product of both scales, negative
     multipliers, and ``|g| - 1`` for the budget's subgradient.
     An infeasible problem (state bounds a forecast makes unreachable, or an
     input box whose least energy exceeds the budget) gets the least-violation
@@ -194,6 +199,7 @@ class MPCController(MPCFallbacks, Controller):
         )
         energy = self.bounds.energy
         self._energy_infeasible = energy is not None and self.bounds.min_energy > energy
+        self._cert = PlanCertificate.of(self.bounds, system.R)
         self._ref: ReferenceProblem | None = None
         self._setup_fast()
 
@@ -213,6 +219,7 @@ class MPCController(MPCFallbacks, Controller):
              self._xhi, self._E, self._kind, self._idx, self._sgn, self._h, self._esg,
              self._fixed),
             self.system.safe_drive(self.horizon),
+            self._cert,
         )  # fmt: skip
 
     def __getstate__(self) -> dict[str, Any]:
@@ -228,6 +235,8 @@ class MPCController(MPCFallbacks, Controller):
     def __setstate__(self, state: dict[str, Any]) -> None:
         """Restore a pickle; a warm start of another array layout (older versions) restarts cold."""
         self.__dict__.update(state)
+        if "_cert" not in state:  # pickled before the feasibility certificate
+            self._cert = PlanCertificate.of(self.bounds, self.system.R)
         if getattr(self._warm, "layout", None) != WARM_LAYOUT:
             self._warm = self._new_warm()
 
@@ -300,8 +309,12 @@ class MPCController(MPCFallbacks, Controller):
         )  # fmt: skip
 
     def _accept(self, out: tuple, x0: np.ndarray, S: np.ndarray) -> Plan:
-        """The plan of a fast solve's result: optimal (its active set kept), else the reference."""
-        if out[0] == qp.CODE_OPTIMAL:
+        """The plan of a fast solve's result: optimal (its active set kept), else the reference.
+
+        "Optimal" needs the KKT test and the feasibility certificate
+        (`battery_adv_env.control.mpc.certificate`) on the kernel's violation and cost.
+        """
+        if out[0] == qp.CODE_OPTIMAL and self._cert.passes(out[15], out[14]):
             if self.warm_start:
                 self._warm.record(out)
             return self._plan_from_kernel(out, "optimal")
