@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -97,17 +97,18 @@ class ObservationNormalizer:
         clip: float = 100.0,
     ) -> None:
         self.space = space
-        n = space["state"].shape[0]
-        H, p = space["forecast"].shape
-        T = float(space["time"].high.reshape(-1)[0])
+        boxes = {key: cast(spaces.Box, space[key]) for key in ("state", "forecast", "time")}
+        n = boxes["state"].shape[0]
+        H, p = boxes["forecast"].shape
+        T = float(boxes["time"].high.reshape(-1)[0])
         shift = {"state": np.zeros(n), "forecast": np.full((H, p), loc), "time": np.zeros(1)}
         div = {
             "state": np.full(n, state_scale),
             "forecast": np.full((H, p), scale),
             "time": np.full(1, T),
         }
-        self.shift = spaces.flatten(space, shift).astype(np.float64)
-        self.div = spaces.flatten(space, div).astype(np.float64)
+        self.shift = cast(np.ndarray, spaces.flatten(space, shift)).astype(np.float64)
+        self.div = cast(np.ndarray, spaces.flatten(space, div)).astype(np.float64)
         self.clip = float(clip)
         self.params = {"loc": loc, "scale": scale, "state_scale": state_scale, "clip": clip}
 
@@ -196,7 +197,8 @@ def make_controller_env(
     if wrapper is not None:
         env = wrapper(env)
     env = RLReady(env, reward_scale=reward_scale, **overrides)
-    env.normalizer = env.scaling
+    # a plain attribute of this env, read through ``get_wrapper_attr`` (RLReady has none)
+    setattr(env, "normalizer", env.scaling)  # noqa: B010
     return env
 
 
@@ -255,7 +257,7 @@ class RLController:
         if isinstance(model, (str, Path)):
             self.model_path = Path(model)
             if metadata is None:
-                file = self.model_path.with_suffix(".json")
+                file: Path | None = self.model_path.with_suffix(".json")
                 if not file.is_file():
                     raise FileNotFoundError(f"`model` has no metadata file {str(file)!r}")
                 metadata = read_json(file, "controller metadata")

@@ -77,7 +77,8 @@ class PolicyNetwork:
             and not getattr(policy, "squash_output", False)
         ):
             return None
-        layers, activations = [], []
+        layers: list[Any] = []  # the torch.nn.Linear layers, then the head
+        activations: list[str] = []
         for module in net:
             if isinstance(module, torch.nn.Linear):
                 if len(layers) > len(activations):
@@ -160,7 +161,7 @@ def torch_action_jacobian(model: Any, z: np.ndarray) -> tuple[np.ndarray, np.nda
     """
     from agents._extras import require_torch
 
-    policy = getattr(model, "policy", None)
+    policy: Any = getattr(model, "policy", None)
     if not callable(getattr(policy, "_predict", None)):
         raise TypeError(
             "`controller` needs an SB3 model with a torch policy for its jacobian, "

@@ -170,7 +170,7 @@ def controller_report(
         timesteps = check_positive_int(timesteps, "timesteps")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    common = dict(
+    common: dict[str, Any] = dict(
         algo=algo,
         timesteps=timesteps or 250_000,
         seed=seed,

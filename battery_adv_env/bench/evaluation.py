@@ -109,7 +109,7 @@ def bench_sweep(repeats: int = 1) -> list[dict[str, Any]]:
     mpc = {"u_min": 10.0, "u_max": 30.0}
 
     def sweep(data: Any, chunk_size: int | None = None) -> None:
-        kw = {"deltas": deltas, "n_jobs": 2, "chunk_size": chunk_size}
+        kw: dict[str, Any] = {"deltas": deltas, "n_jobs": 2, "chunk_size": chunk_size}
         evaluate(data, attacks=["cost", "random"], controller="lqr", **kw)
         constraint = ["max_u", "l1_u", "random"]
         evaluate(data, attacks=constraint, controller="mpc", controller_options=mpc, **kw)

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, field
+from typing import Any
 
 import cvxpy as cp
 import numpy as np
@@ -128,13 +129,16 @@ class _Model:
     the states is still kept to tolerance.
     """
 
+    c_E: cp.Constraint | None  #: the energy budget's constraint (set by `ReferenceProblem`)
+
     def __init__(
         self, system: InputDrivenSystem, T: int, bounds: Bounds, *, parametric: bool = True
     ) -> None:
         n, m, p = system.n, system.m, system.p
         self.parametric = parametric
-        self.x0 = cp.Parameter(n) if parametric else None
-        self.S = cp.Parameter((T, p)) if parametric else None
+        # parameters, or None (not parametric: the callers fill in the data themselves)
+        self.x0: Any = cp.Parameter(n) if parametric else None
+        self.S: Any = cp.Parameter((T, p)) if parametric else None
         self.X = cp.Variable((T + 1, n))
         self.U = cp.Variable((T, m))
         self.system, self.T, self.bounds = system, T, bounds
@@ -148,6 +152,10 @@ class _Model:
             "xu": b.x_hi.reshape(-1)[self.idx_xu],
             "E": np.array(0.0 if b.energy is None else b.energy),
         }
+        # parameters, or (not parametric) the plain values
+        self.par: dict[str, Any]
+        self.ratio: Any
+        self.weight: Any
         if parametric:
             self.par = {
                 key: cp.Parameter(val.shape, nonneg=key == "E") for key, val in self.data.items()

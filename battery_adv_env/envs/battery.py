@@ -156,7 +156,8 @@ class BatteryStorageEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         (array([2., 3.]), False)
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 4}
+    # ClassVar (ruff RUF012) where gymnasium declares an instance attribute: mypy objects
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 4}  # type: ignore[misc]
 
     def __init__(
         self,

@@ -11,7 +11,7 @@ keyword arguments, seeded the same way, with NEXT_STEP autoreset (Gymnasium
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, NamedTuple
+from typing import Any, ClassVar, NamedTuple, cast
 
 import numpy as np
 from gymnasium.utils import seeding
@@ -54,6 +54,7 @@ def _new_array(value: Any, N: int) -> np.ndarray:
 def _add(infos: dict[str, Any], info: dict[str, Any], i: int, N: int) -> dict[str, Any]:
     """Add env ``i``'s single-env ``info`` to the vector ``infos`` (in place)."""
     for key, value in info.items():
+        array: Any  # a nested info dict, or the values of one key (one entry per env)
         if isinstance(value, dict):
             array = _add(infos.get(key, {}), value, i, N)
         else:
@@ -152,7 +153,8 @@ class BatteryStorageVectorEnv(VectorEnv):
         ([1.0, 2.0, 3.0], [-1.0, -4.0, -9.0])
     """
 
-    metadata: ClassVar[dict[str, Any]] = {
+    # ClassVar (ruff RUF012) where gymnasium declares an instance attribute: mypy objects
+    metadata: ClassVar[dict[str, Any]] = {  # type: ignore[misc]
         "render_modes": ["rgb_array"],
         "render_fps": 4,
         "autoreset_mode": AutoresetMode.NEXT_STEP,
@@ -218,12 +220,13 @@ class BatteryStorageVectorEnv(VectorEnv):
                     f"`seed` given as a list must have num_envs={N} entries, got {len(seed)}"
                 )
             return [check_seed(s, f"seed[{i}]") for i, s in enumerate(seed)]
-        first = check_seed(seed)
+        first = cast(int, check_seed(seed))  # an int: ``seed`` is not None
         return [first + i for i in range(N)]
 
     def _per_env(self, options: dict[str, Any], key: str) -> list[Any]:
         """One value of ``options[key]`` per env: a list ("window") or 2-d array ("x0") is split."""
-        N, value = self.num_envs, options.get(key)
+        N = self.num_envs
+        value: Any = options.get(key)
         split = isinstance(value, list) if key == "window" else np.ndim(value) == 2
         if not split:
             return [value] * N
@@ -251,7 +254,7 @@ class BatteryStorageVectorEnv(VectorEnv):
         """Reset env ``i`` exactly as `BatteryStorageEnv.reset`; return its info."""
         if seed is not None or self.np_randoms[i] is None:
             self.np_randoms[i] = seeding.np_random(seed)[0]
-        rng = self.np_randoms[i]
+        rng = cast(np.random.Generator, self.np_randoms[i])  # seeded just above if it was None
         x0 = self.template.x0 if x0 is None else self.system.check_x0(x0)
         T, H = self.episode_length, self.forecast_horizon
         real, where = self.demand_source.window(T + H - 1, T, rng, pin=window)
@@ -444,7 +447,7 @@ class BatteryStorageVectorEnv(VectorEnv):
 
         self._require_reset("render()")
         tpl, frames = self.template, []
-        units = render_units(self.demand_source.label)
+        units: dict[str, Any] = render_units(self.demand_source.label)
         forecasts = self._forecasts()
         for i in range(self.num_envs):
             t = int(self._t[i])

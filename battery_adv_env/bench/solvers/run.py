@@ -21,7 +21,7 @@ from __future__ import annotations
 import os
 import sys
 import time
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import scipy.linalg
@@ -84,7 +84,9 @@ def _interleave(solvers: dict[str, Solve], forecasts: list, budget: float) -> di
     first factorisations) but counts toward ``budget``: a solver stops once its
     calls exceed it, after at least one timed call. An exception stops it too.
     """
-    out = {k: {"ms": [], "u": [], "spent": 0.0, "error": None} for k in solvers}
+    out: dict[str, dict[str, Any]] = {
+        k: {"ms": [], "u": [], "spent": 0.0, "error": None} for k in solvers
+    }
     for i, S in enumerate(forecasts):
         for key, fn in solvers.items():
             rec = out[key]
@@ -123,7 +125,8 @@ def _compare(name: str, ours: Solve, libs: dict[Library, Solve | str], forecasts
     for lib, fn in libs.items():
         r = rec.get(lib.key)
         if r is None or r["error"]:
-            status = fn if isinstance(fn, str) else f"error: {r['error']}"
+            # ``r`` is None only for a library that did not run (``fn`` is its status)
+            status = fn if isinstance(fn, str) else f"error: {cast(dict, r)['error']}"
             rows.append(_row(name, ours_ms, lib, status, **extra))
             continue
         dev = max(float(np.max(np.abs(u - v))) for u, v in zip(r["u"], ref, strict=False))

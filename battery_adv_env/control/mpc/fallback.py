@@ -9,10 +9,16 @@ controller's kernel arrays and reference problem).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from battery_adv_env.control import qp
 from battery_adv_env.control.base import Plan
+
+if TYPE_CHECKING:
+    from battery_adv_env.control.reference import Bounds, ReferenceProblem
+    from battery_adv_env.system import InputDrivenSystem
 
 __all__ = ["REFERENCE_KKT_TOL", "MPCFallbacks"]
 
@@ -22,6 +28,35 @@ REFERENCE_KKT_TOL = 1e-6
 
 class MPCFallbacks:
     """Fallback plans of `MPCController` (a mixin: see the module docstring)."""
+
+    # what the mixin uses of `MPCController` (declared for the type checker only)
+    system: InputDrivenSystem
+    horizon: int
+    bounds: Bounds
+    _A: np.ndarray
+    _B: np.ndarray
+    _C: np.ndarray
+    _Q2: np.ndarray
+    _R2: np.ndarray
+    _ulo: np.ndarray
+    _uhi: np.ndarray
+    _xlo: np.ndarray
+    _xhi: np.ndarray
+    _E: float
+    _esg: np.ndarray
+    _fixed: np.ndarray
+    _ufixv: np.ndarray
+    _sgn: np.ndarray
+    _h: np.ndarray
+    _no_rows: np.ndarray
+    _trace: np.ndarray
+    _opts: np.ndarray
+
+    if TYPE_CHECKING:
+
+        def _reference(self) -> ReferenceProblem: ...
+
+        def _plan_from_kernel(self, out: tuple, status: str, solver: str = ...) -> Plan: ...
 
     def _plan_reference(self, x0: np.ndarray, S: np.ndarray, fallback_from: tuple | None) -> Plan:
         sol = self._reference().solve(x0, S)

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from scipy.linalg import blas, lapack
@@ -56,12 +57,29 @@ class _Prep:
     """The parts of an active set's KKT system that do not depend on ``t``."""
 
     __slots__ = ("AR", "KRR", "LVR", "R", "act", "c", "ghF", "kR", "n_top", "u0")
+    AR: np.ndarray
+    KRR: np.ndarray
+    LVR: np.ndarray
+    R: np.ndarray
+    act: RobustActiveSet
+    c: np.ndarray
+    ghF: np.ndarray
+    kR: np.ndarray
+    n_top: int
+    u0: np.ndarray
 
 
 class _Eval:
     """The solution on one active set at one ``t`` (``t = 0``: the hard case)."""
 
     __slots__ = ("d", "dmu", "dpsi", "du", "mu", "psi", "u")
+    d: np.ndarray
+    dmu: np.ndarray
+    dpsi: float
+    du: np.ndarray
+    mu: np.ndarray
+    psi: float
+    u: np.ndarray
 
 
 class RobustFast:
@@ -332,7 +350,9 @@ def flat_multipliers(mult: dict) -> dict:
 
 def plan_multipliers(sol: FastSolution, T: int, n: int, m: int) -> dict:
     """Return the multipliers of an optimal `FastSolution` in the plan's ``info`` format."""
-    act, g, mu = sol.act, sol.g_full, sol.mu
+    # an optimal solution has all three (``None`` only on "error")
+    act = cast(RobustActiveSet, sol.act)
+    g, mu = cast(np.ndarray, sol.g_full), cast(np.ndarray, sol.mu)
     xu, xl = np.zeros(T * n), np.zeros(T * n)
     xu[act.up] = mu[: act.n_up]
     xl[act.low] = -mu[act.n_up : act.n_up + act.n_low]

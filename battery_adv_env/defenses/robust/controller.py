@@ -40,14 +40,14 @@ exact convex reformulation exists; those raise `NotImplementedError`.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
 from battery_adv_env._validation import check_nonnegative
 from battery_adv_env.control.base import Controller, Plan
 from battery_adv_env.control.mpc.controller import MPCController
-from battery_adv_env.defenses.robust._data import robust_data, tightened_bounds
+from battery_adv_env.defenses.robust._data import RobustData, robust_data, tightened_bounds
 from battery_adv_env.defenses.robust._fast import RobustFast, flat_multipliers, plan_multipliers
 from battery_adv_env.defenses.robust._jacobian import RobustActiveSet, polish, robust_jacobian
 from battery_adv_env.defenses.robust._sdp import RobustSDP, sdp_multipliers
@@ -194,6 +194,11 @@ class RobustMPCController(Controller):
         state["_fast"] = None
         return state
 
+    @property
+    def _robust(self) -> RobustData:
+        """``_data`` where the solvers use it: they run only when ``delta > 0`` (it is set)."""
+        return cast(RobustData, self._data)
+
     # -- planning -----------------------------------------------------------------
     def plan(self, x0: Any, forecast: Any) -> Plan:
         """Plan ``horizon`` steps from ``x0`` (shape ``(n,)``) on ``forecast`` (shape ``(T, p)``).
@@ -233,7 +238,7 @@ class RobustMPCController(Controller):
         free = lifted.Phi @ x0 + lifted.N @ S.reshape(-1)
         qf = lifted.Qbar @ free
         k = lifted.M.T @ qf
-        gh0 = self._data.V.T @ (lifted.N.T @ qf)
+        gh0 = self._robust.V.T @ (lifted.N.T @ qf)
         return free, k, gh0
 
     def _solve_fast(self, x0: np.ndarray, S: np.ndarray) -> Plan | None:
@@ -242,7 +247,7 @@ class RobustMPCController(Controller):
         lifted = self._lifted
         if self._fast is None:
             xl, xh = self._x_lo.reshape(-1), self._x_hi.reshape(-1)
-            self._fast = RobustFast(self._data, lifted, xl, xh)
+            self._fast = RobustFast(self._robust, lifted, xl, xh)
         free, k, gh0 = self._lifted_terms(x0, S)
         tight = self._tight.plan(x0, S)
         if tight.status == "infeasible":
@@ -260,7 +265,7 @@ class RobustMPCController(Controller):
 
     def _solve_socp(self, x0: np.ndarray, S: np.ndarray) -> Plan | None:
         if self._socp is None:
-            d, b = self._data, self.bounds
+            d, b = self._robust, self.bounds
             self._socp = RobustSOCP(
                 d.K, d.LV, d.h, self.system.lift(self.horizon).M, d.lo, d.hi,
                 self._x_lo.reshape(-1), self._x_hi.reshape(-1), b.energy, self.delta,
@@ -269,13 +274,14 @@ class RobustMPCController(Controller):
         sol = self._socp.solve(k, gh0, free)
         if sol.status not in ("optimal", "inaccurate"):
             return None
+        sol_u = cast(np.ndarray, sol.u)  # set on "optimal" and "inaccurate"
         mult = socp_multipliers(sol.duals, self.horizon, self.system.n, self.system.m)
         act = RobustActiveSet(
-            self._data, sol.u, mult, k, gh0, free, self.system.lift(self.horizon), sol.lam
+            self._robust, sol_u, mult, k, gh0, free, self.system.lift(self.horizon), sol.lam
         )
-        u, lam, ok = polish(act, sol.u, sol.lam)
-        if ok and self._worst_value(x0, S, u) > self._worst_value(x0, S, sol.u) * (1 + 1e-9):
-            u, lam, ok = sol.u, sol.lam, False  # safeguard: the polish must not lose
+        u, lam, ok = polish(act, sol_u, sol.lam)
+        if ok and self._worst_value(x0, S, u) > self._worst_value(x0, S, sol_u) * (1 + 1e-9):
+            u, lam, ok = sol_u, sol.lam, False  # safeguard: the polish must not lose
         status = "optimal" if ok else sol.status
         info = {"solver": "clarabel-socp", "iterations": sol.iterations, "polished": ok}
         return self._make_plan(x0, S, u, lam, mult, status, info)
@@ -283,10 +289,9 @@ class RobustMPCController(Controller):
     def _worst_value(self, x0: np.ndarray, S: np.ndarray, u_flat: np.ndarray) -> float:
         u = np.asarray(u_flat, dtype=float).reshape(self.horizon, self.system.m)
         _, _, gh0 = self._lifted_terms(x0, S)
-        gh = gh0 + self._data.LV.T @ u.reshape(-1)
-        return (
-            self.system.cost(u, S, x0) + trust_region(gh, self._data.h, self._data.V, self.delta)[0]
-        )
+        d = self._robust
+        gh = gh0 + d.LV.T @ u.reshape(-1)
+        return self.system.cost(u, S, x0) + trust_region(gh, d.h, d.V, self.delta)[0]
 
     def _reference(self) -> RobustSDP:
         if self._sdp is None:
@@ -328,8 +333,8 @@ class RobustMPCController(Controller):
         objective = float(
             np.einsum("ti,ij,tj->", x, sysm.Q, x) + np.einsum("ti,ij,tj->", u, sysm.R, u)
         )
-        gh = gh0 + self._data.LV.T @ u.reshape(-1)
-        upper, lower, d, lam_wc = trust_region(gh, self._data.h, self._data.V, self.delta, lam)
+        gh = gh0 + self._robust.LV.T @ u.reshape(-1)
+        upper, lower, d, lam_wc = trust_region(gh, self._robust.h, self._robust.V, self.delta, lam)
         info = dict(info)
         info.update(
             worst_case_cost=objective + upper,

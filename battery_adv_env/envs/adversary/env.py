@@ -239,7 +239,8 @@ class AdversaryEnv(gym.Env[np.ndarray, np.ndarray]):
         (1.0, True, 0.5)
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "render_fps": 1}
+    # ClassVar (ruff RUF012) where gymnasium declares an instance attribute: mypy objects
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "render_fps": 1}  # type: ignore[misc]
 
     def __init__(
         self,
