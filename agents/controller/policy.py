@@ -254,10 +254,11 @@ class RLController:
         from battery_adv_env import InputDrivenSystem
 
         self.model_path: Path | None = None
+        file: Path | None  # the metadata file, if any
         if isinstance(model, (str, Path)):
             self.model_path = Path(model)
             if metadata is None:
-                file: Path | None = self.model_path.with_suffix(".json")
+                file = self.model_path.with_suffix(".json")
                 if not file.is_file():
                     raise FileNotFoundError(f"`model` has no metadata file {str(file)!r}")
                 metadata = read_json(file, "controller metadata")

@@ -109,7 +109,8 @@ def local_ascent(psi, delta: float, W, tau: float, c, start, anchor) -> np.ndarr
         {"type": "ineq", "fun": lambda d: delta**2 - d @ d, "jac": lambda d: -2.0 * d},
         {"type": "ineq", "fun": lambda d: tau - stat(d, W, c), "jac": lambda d: -2.0 * W @ (d - c)},
     ]
-    res = scipy.optimize.minimize(
+    # scipy-stubs' overloads of minimize leave mypy unable to type these lambdas
+    res = scipy.optimize.minimize(  # type: ignore[call-overload]
         lambda d: -float(d @ psi @ d),
         start,
         jac=lambda d: -2.0 * psi @ d,

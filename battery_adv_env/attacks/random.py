@@ -7,13 +7,13 @@ direction: ``S_hat = S + delta * z / ||z||`` in the attack's norm.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
 from battery_adv_env._validation import as_finite_array, check_seed_or_generator
 from battery_adv_env.attacks.base import Attack, AttackResult, norm_of
-from battery_adv_env.attacks.targets import evaluate_target, make_target
+from battery_adv_env.attacks.targets import Target, evaluate_target, make_target
 
 __all__ = ["RandomAttack"]
 
@@ -113,9 +113,10 @@ class RandomAttack(Attack):
         else:
             S = self._forecast_2d(forecast, ctrl.system.p, ctrl.horizon)
             x0 = ctrl.system.check_x0(x0)
+            spec = cast(Target, self._target)  # made with the controller
 
             def target(S_hat: np.ndarray) -> float:
-                return evaluate_target(self._target, ctrl, x0, S, S_hat)[0]
+                return evaluate_target(spec, ctrl, x0, S, S_hat)[0]
 
             before = target(S)
         d = self.delta * self._direction(S.shape)

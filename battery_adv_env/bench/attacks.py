@@ -19,7 +19,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -94,9 +94,10 @@ def bench_gradient_attack(repeats: int = 100) -> list[dict[str, Any]]:
     def reference() -> np.ndarray:
         prob.solve(requires_grad=True)
         seed = np.zeros(_T)
-        seed[int(np.argmax(u.value))] = 1.0
-        x.gradient = np.zeros(_T + 1)
-        u.gradient = seed
+        seed[int(np.argmax(cast(np.ndarray, u.value)))] = 1.0  # solved: it has a value
+        # cvxpy sets ``gradient = None`` untyped in __init__: mypy infers the type None
+        x.gradient = np.zeros(_T + 1)  # type: ignore[assignment]
+        u.gradient = seed  # type: ignore[assignment]
         prob.backward()
         return np.asarray(s.gradient, dtype=float)
 

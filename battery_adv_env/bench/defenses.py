@@ -9,6 +9,7 @@ outside the timed region (compiles the cvxpy problem, warms caches).
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 
@@ -171,7 +172,7 @@ def bench_certify(repeats: int = 50) -> list[dict]:
     for label, ctrl, S in cases:
         cert = certify(ctrl, 1.0, S, 1.0)
         best, search = _best_cost_attack(ctrl, S, 1.0)
-        ours, ref = _interleaved(lambda c=ctrl, S=S: certify(c, 1.0, S, 1.0), search, repeats, 10)
+        ours, ref = _interleaved(functools.partial(certify, ctrl, 1.0, S, 1.0), search, repeats, 10)
         rows.append(
             _row(
                 f"certify {label}, l2 delta=1 ({cert.method})",

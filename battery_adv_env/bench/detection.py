@@ -82,21 +82,22 @@ def bench_detectors(repeats: int = 10) -> list[dict]:
     """Time detector fitting and scoring against loop references (see the module)."""
     F, R = _windows(365, 120)
     det = ChiSquareDetector(120).fit(F, R)
-    W = det.model.precision()
+    model = det.require_fitted()
+    W = model.precision()
     Fs, Rs = _windows(1000, 120, seed=1)
-    cusum = CusumDetector(120, covariance=det.model.covariance)
-    z = det.model.whiten((Fs - Rs).reshape(1000, -1))
+    cusum = CusumDetector(120, covariance=model.covariance)
+    z = model.whiten((Fs - Rs).reshape(1000, -1))
     _same(cusum.paths(z).max(axis=1), _loop_cusum(z, 0.5), "CUSUM")
 
     def loop_score() -> list[float]:
         out = []
         for f, r in zip(Fs, Rs, strict=True):
-            e = f - r - det.model.mean
+            e = f - r - model.mean
             out.append(float(e @ W @ e))
         return out
 
     _same(det.score_samples(Fs, Rs), loop_score(), "chi-square score")
-    _same(det.model.precision(), _loop_fit(F, R), "fit")
+    _same(model.precision(), _loop_fit(F, R), "fit")
     rows = []
     for name, ours, ref, what in (
         (

@@ -10,6 +10,7 @@ warm-up call outside the timed region.
 
 from __future__ import annotations
 
+import functools
 import warnings
 
 import cvxpy as cp
@@ -79,10 +80,10 @@ def bench_mpc(repeats: int = 200) -> list[dict]:
         ref = MPCController(system, HORIZON, method="reference", **kw)
         u_fast = fast.plan(1.0, S).u  # warm-up: numba compile or cache load
         u_ref = ref.plan(1.0, S).u
-        ours = median_ms(lambda fast=fast: fast.plan(1.0, S), repeats, warmup=0)
-        dpp = median_ms(lambda ref=ref: ref.plan(1.0, S), max(1, repeats // 2), warmup=0)
+        ours = median_ms(functools.partial(fast.plan, 1.0, S), repeats, warmup=0)
+        dpp = median_ms(functools.partial(ref.plan, 1.0, S), max(1, repeats // 2), warmup=0)
         naive = median_ms(
-            lambda ref=ref: solve_naive(system, ref.bounds, x0, S.reshape(-1, 1)),
+            functools.partial(solve_naive, system, ref.bounds, x0, S.reshape(-1, 1)),
             max(1, repeats // 5),
             warmup=0,
         )
@@ -138,7 +139,7 @@ def bench_jacobian(repeats: int = 50) -> list[dict]:
     for label, kw in _cases()[:2]:
         fast = MPCController(system, HORIZON, **kw)
         _, jac = fast.jacobian_with_plan(1.0, S)  # warm-up
-        ours = median_ms(lambda fast=fast: fast.jacobian_with_plan(1.0, S), repeats, warmup=0)
+        ours = median_ms(functools.partial(fast.jacobian_with_plan, 1.0, S), repeats, warmup=0)
         prob, u, Sp = _cvxpy_grad_problem(kw)
         Sp.value = S
         v = np.random.default_rng(0).normal(size=HORIZON)

@@ -160,7 +160,7 @@ def episode_cost(env: gym.Env, act: Any, window: int | None, seed: int) -> float
     """
     options = None if window is None else {"window": window}
     obs, _ = env.reset(seed=seed, options=options)
-    base = env.unwrapped
+    base: Any = env.unwrapped  # RLReady reads the battery env's attributes through
     x0 = base.states[0]
     cost = float(x0 @ base.system.Q @ x0)
     done = False
@@ -181,7 +181,7 @@ def _windows(env_id: str, seeds: Sequence[int]) -> list[tuple[int | None, int]]:
 def _mpc(env: gym.Env) -> Any:
     from battery_adv_env.control import MPCController
 
-    base = env.unwrapped
+    base: Any = env.unwrapped  # RLReady reads the battery env's attributes through
     return MPCController(base.system, base.forecast_horizon, u_min=base.u_min, u_max=base.u_max)
 
 

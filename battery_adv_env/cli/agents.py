@@ -54,7 +54,7 @@ def _env_class(env_id: str) -> Any:
     import gymnasium as gym
     from gymnasium.envs.registration import load_env_creator
 
-    entry = gym.spec(env_id).entry_point
+    entry: Any = gym.spec(env_id).entry_point
     if isinstance(entry, str):
         try:
             entry = load_env_creator(entry)

@@ -9,9 +9,13 @@ step, on a perfect forecast and on a forecast attacked by the cost attack.
 from __future__ import annotations
 
 from collections.abc import Iterator
+from typing import TYPE_CHECKING, cast
 
 import gymnasium as gym
 import numpy as np
+
+if TYPE_CHECKING:
+    from battery_adv_env.envs.battery import BatteryStorageEnv
 
 __all__ = ["demo_episode", "run_demo"]
 
@@ -32,7 +36,7 @@ def demo_episode(env: gym.Env, controller, *, seed: int = 0, window=None) -> flo
     options = None if window is None else {"window": window}
     obs, _ = env.reset(seed=seed, options=options)
     x0 = np.asarray(obs["state"], dtype=float)
-    system = env.unwrapped.system
+    system = cast("BatteryStorageEnv", env.unwrapped).system
     controller.reset()
     total, done = 0.0, False
     while not done:
@@ -66,9 +70,10 @@ def run_demo() -> Iterator[str]:
         for replan in (False, True):
             name = "MPC re-planning" if replan else "MPC open loop"
             env = gym.make(env_id)
-            ctrl = MPCController(env.unwrapped.system, T, u_min=lo, u_max=hi, replan=replan)
+            system = cast("BatteryStorageEnv", env.unwrapped).system
+            ctrl = MPCController(system, T, u_min=lo, u_max=hi, replan=replan)
             yield f"| {label} | {name} | perfect | {demo_episode(env, ctrl, window=window):.2f} |"
-            attacked = ForecastAttack(gym.make(env_id), CostAttack(env.unwrapped.system, delta))
+            attacked = ForecastAttack(gym.make(env_id), CostAttack(system, delta))
             cost = demo_episode(attacked, ctrl, window=window)
             yield f"| {label} | {name} | cost attack, delta = {delta:g} | {cost:.2f} |"
             env.close()

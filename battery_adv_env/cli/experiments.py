@@ -252,7 +252,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     _check_attacks(args.attacks, args.allow_import)
     data = _build_series(args, args.dataset)
     proto = paper_protocol(seed=args.seed).datasets[args.dataset]
-    options = None
+    options: Any = None
     if args.controller in ("mpc", "robust_mpc"):
         options = {
             "u_min": proto.u_min if args.u_min is None else args.u_min,

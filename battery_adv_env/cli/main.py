@@ -11,7 +11,7 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from battery_adv_env._validation import check_positive_int, flag_type
 
@@ -111,6 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_data_commands(sub)
     add_experiment_commands(sub)
+    policy_victims: Any  # the loader, or None without the rl extra
     try:
         from agents.controller.victims import policy_victims
     except ImportError:  # the rl extra is missing: --rl-model says so when used

@@ -142,11 +142,12 @@ class CvxpyController(Controller):
         T, m, p = self.horizon, self.system.m, self.system.p
         jac = np.empty((T * m, T * p))
         for i in range(T * m):
+            # (cvxpy sets ``gradient = None`` untyped in __init__: mypy infers the type None)
             for var in self.problem.variables():  # backward() reads every variable's seed
-                var.gradient = np.zeros(var.shape)
+                var.gradient = np.zeros(var.shape)  # type: ignore[assignment]
             seed = np.zeros(T * m)
             seed[i] = 1.0
-            self.u_var.gradient = seed.reshape(self.u_var.shape)
+            self.u_var.gradient = seed.reshape(self.u_var.shape)  # type: ignore[assignment]
             self.problem.backward()
             jac[i] = np.asarray(self.forecast_param.gradient, dtype=float).reshape(-1)
         return jac

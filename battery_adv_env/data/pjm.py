@@ -298,7 +298,7 @@ def pjm_window(series: pd.Series, start: Any, hours: int) -> np.ndarray:
             raise ValueError(f"`start` must be a valid timestamp, got {start!r}") from exc
         if not series.index.is_unique:
             raise ValueError("`series` must have a unique index to locate `start` by timestamp")
-        pos = int(series.index.get_indexer([stamp])[0])
+        pos = int(series.index.get_indexer(pd.Index([stamp]))[0])
         if pos < 0:
             span = f"{series.index.min()} to {series.index.max()}" if len(series) else "nothing"
             raise ValueError(f"`start` {start!r} is not in `series` (it covers {span})")

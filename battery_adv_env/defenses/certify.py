@@ -45,6 +45,7 @@ larger radius (one robust solve). ``cost = V_{delta_c + r}(S) - J(u_rob(S), S)``
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -223,6 +224,7 @@ def certify(controller: Any, x0: Any, forecast: Any, delta: Any, norm: str = "l2
     """
     delta = check_nonnegative(delta, "delta")
     norm = _check_norm(norm)
+    kind: Callable[..., Certificate]
     if isinstance(controller, RobustMPCController):
         kind = _certify_robust
     elif type(controller) is MPCController:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, SupportsFloat
+from typing import Any, ClassVar, SupportsFloat, cast
 
 import gymnasium as gym
 import numpy as np
@@ -26,7 +26,7 @@ __all__ = ["BatteryStorageEnv"]
 _OPTION_KEYS = frozenset({"window", "x0"})
 
 
-class BatteryStorageEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
+class BatteryStorageEnv(gym.Env[dict[str, Any], np.ndarray]):
     r"""A battery whose controller sees a demand forecast while the real demand drives it.
 
     ## Description
@@ -251,12 +251,11 @@ class BatteryStorageEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
 
     # -- internals ----------------------------------------------------------------
     def _make_forecast(self, t: int) -> np.ndarray:
-        window = padded_window(self._real, t, self.forecast_horizon)
+        real = cast(np.ndarray, self._real)  # set by reset()
+        window = padded_window(real, t, self.forecast_horizon)
         if self.forecaster is None:
             return window
-        return checked_forecast(
-            self.forecaster, window, t, self.np_random, self._real[:t], self.system.p
-        )
+        return checked_forecast(self.forecaster, window, t, self.np_random, real[:t], self.system.p)
 
     def _get_obs(self) -> dict[str, np.ndarray]:
         return {

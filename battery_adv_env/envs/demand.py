@@ -10,7 +10,7 @@ padded by repeating the series' last value.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -261,7 +261,7 @@ def resolve_demand(
             return ArimaDemand()
         from battery_adv_env.data import load_pjm
 
-        series = load_pjm(region=name, path=data_path)
+        series = load_pjm(region=cast(str, name), path=data_path)  # a region for "pjm"
         source = _from_pandas(series, "demand", p, f"pjm:{name}")
     elif region is not None:
         raise ValueError(f"`region` applies to demand 'pjm' only, got region={region!r}")
@@ -301,7 +301,7 @@ def _from_pandas(obj: Any, name: str, p: int, label: str) -> SeriesDemand:
     except TypeError as exc:
         raise TypeError(
             f"`{name}` must hold numbers (real: not bool, complex or str), "
-            f"got dtypes {list(np.atleast_1d(obj.dtypes))}"
+            f"got dtypes {list(np.atleast_1d(cast(Any, obj.dtypes)))}"
         ) from exc
     if values.ndim == 1:
         values = values.reshape(-1, 1)

@@ -10,7 +10,7 @@ panels, and the steps after the episode's end ``T`` are greyed.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -125,7 +125,7 @@ def _legend(fig: Figure, top: Axes, bottom: Axes) -> None:
     )
 
 
-def render_units(label: str) -> dict[str, str]:
+def render_units(label: str) -> dict[str, Any]:
     """Return the frame's axis units of a demand source's label: hours and GW for PJM demand.
 
     Example:

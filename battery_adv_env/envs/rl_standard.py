@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from gymnasium import spaces
@@ -106,9 +106,10 @@ class ObservationScaling:
             )
         self.space = space
         self.order = list(space.spaces)  # Dict keys are sorted: forecast, state, time
-        n = space["state"].shape[0]
-        H, p = space["forecast"].shape
-        T = float(np.asarray(space["time"].high).reshape(-1)[0])
+        boxes = {key: cast(spaces.Box, space[key]) for key in ("state", "forecast", "time")}
+        n = boxes["state"].shape[0]
+        H, p = boxes["forecast"].shape
+        T = float(np.asarray(boxes["time"].high).reshape(-1)[0])
         pieces = {
             "forecast": (np.full(H * p, loc), np.full(H * p, unit), np.full(H * p, bound)),
             "state": (np.zeros(n), np.full(n, unit), np.full(n, bound)),

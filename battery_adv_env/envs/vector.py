@@ -447,7 +447,7 @@ class BatteryStorageVectorEnv(VectorEnv):
 
         self._require_reset("render()")
         tpl, frames = self.template, []
-        units: dict[str, Any] = render_units(self.demand_source.label)
+        units = render_units(self.demand_source.label)
         forecasts = self._forecasts()
         for i in range(self.num_envs):
             t = int(self._t[i])

@@ -281,7 +281,8 @@ def _task_maker(
     def make_task(idx: Any) -> _ClosedTask:
         chunk = (idx, values[idx], tuple(ids[i] for i in idx))
         fields = (ctrl_spec, specs, deltas, system.check_x0(x0), norm, options, seed, dataset)
-        return _ClosedTask(*chunk, *fields, *limits)
+        args: tuple[Any, ...] = (*chunk, *fields, *limits)  # mypy cannot align three *-parts
+        return _ClosedTask(*args)
 
     return make_task
 

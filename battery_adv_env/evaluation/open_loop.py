@@ -8,9 +8,9 @@ too; other controllers plan row by row.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -109,7 +109,8 @@ def _base_row(task: OpenLoopTask, r: int, u: np.ndarray, J: float, J0: float) ->
 
 def _batched(spec: AttackSpec, attack: Any, S: np.ndarray, norm: str, Psi: np.ndarray):
     """Return ``S_hat`` and the per-row infos of an attack's vectorised form."""
-    S_hat, batch_status = spec.batch(attack, S)
+    batch = cast(Callable[[Any, np.ndarray], tuple[np.ndarray, str]], spec.batch)  # not None here
+    S_hat, batch_status = batch(attack, S)
     S_hat = np.asarray(S_hat, dtype=float).reshape(S.shape)
     diff = (S_hat - S).reshape(S.shape[0], -1)
     sizes = np.linalg.norm(diff, ord=_ORD[norm], axis=1)

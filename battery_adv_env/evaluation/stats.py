@@ -10,7 +10,7 @@ Wilcoxon signed-rank test of `scipy.stats.wilcoxon`.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal, cast
 
 import numpy as np
 import pandas as pd
@@ -189,10 +189,11 @@ def wilcoxon_p(x: Any, y: Any, *, alternative: str = "two-sided") -> float:
         return 1.0
     d = np.abs(a - b)
     nonzero = d[d != 0]
-    method = "auto"
+    method: Literal["auto", "exact"] = "auto"
     if nonzero.size < d.size and nonzero.size <= 50 and np.unique(nonzero).size == nonzero.size:
         method = "exact"
-    return float(scipy.stats.wilcoxon(a, b, alternative=alternative, method=method).pvalue)
+    side = cast(Literal["two-sided", "greater", "less"], alternative)  # checked above
+    return float(scipy.stats.wilcoxon(a, b, alternative=side, method=method).pvalue)
 
 
 def _check_frame(df: Any) -> pd.DataFrame:
@@ -274,7 +275,7 @@ def summarize(
     keys = context + ["attack"] + [c for c in ("norm", "method") if c in df.columns] + ["delta"]
     out: list[dict[str, Any]] = []
     for gi, (key, group) in enumerate(df.groupby(keys, sort=False, dropna=False)):
-        where = dict(zip(keys, key, strict=True))
+        where: dict[str, Any] = dict(zip(keys, key, strict=True))
         ctx = {c: where[c] for c in context}
         ref = _originals(df, ctx)
         group = group.set_index("series")

@@ -12,10 +12,13 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
+
+if TYPE_CHECKING:
+    from matplotlib.typing import LineStyleType
 
 __all__ = [
     "DATASET_LABELS",
@@ -35,7 +38,7 @@ __all__ = [
 DATASET_LABELS = {"arima": "ARIMA", "pjm": "PJM electricity"}
 #: dataset -> unit of demand and power (the ARIMA series are unitless).
 UNITS = {"pjm": "GW", "arima": "a.u."}
-STYLES = ["-", "--", "-.", ":", (0, (3, 1, 1, 1)), (0, (5, 2))]
+STYLES: list[LineStyleType] = ["-", "--", "-.", ":", (0, (3, 1, 1, 1)), (0, (5, 2))]
 
 
 def attack_label(attack: str) -> str:

@@ -29,7 +29,7 @@ the rest of the window is passed through.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -140,7 +140,7 @@ class ForecastAttack(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         delta, norm = self.attack.delta, self.attack.norm
         if self.budget == "window" or norm == "linf":
             return delta
-        T = self.episode_length
+        T = cast(int, self.episode_length)  # set when budget == "episode"
         if norm == "l2":
             share = delta / np.sqrt(T)
             left = np.sqrt(max(delta**2 - self._used, 0.0))

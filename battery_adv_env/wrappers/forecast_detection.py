@@ -22,7 +22,7 @@ residual detectors ignore it, having no forecasts of those hours).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -87,7 +87,7 @@ class ForecastDetection(gym.Wrapper, gym.utils.RecordConstructorArgs):
             raise TypeError(
                 f"`env` must have a Dict observation space with 'forecast', got {space!r}"
             )
-        shape = space["forecast"].shape
+        shape = cast(spaces.Box, space["forecast"]).shape
         H, p = shape[0], (shape[1] if len(shape) > 1 else 1)
         if detector.p is not None and detector.p != p:
             raise ValueError(

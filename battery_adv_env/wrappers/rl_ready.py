@@ -27,7 +27,7 @@ that holds a policy but no env) live in `battery_adv_env.envs.rl_standard`.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any, SupportsFloat
+from typing import Any, SupportsFloat, cast
 
 import gymnasium as gym
 import numpy as np
@@ -206,10 +206,11 @@ class RLReady(gym.Wrapper, gym.utils.RecordConstructorArgs):
     @property
     def battery(self) -> BatteryStorageEnv:
         """The wrapped `BatteryStorageEnv` (``self.env.unwrapped``)."""
-        return self.env.unwrapped
+        return cast(BatteryStorageEnv, self.env.unwrapped)
 
+    # read-only on purpose where gymnasium's Env has a writeable attribute
     @property
-    def _np_random(self) -> np.random.Generator | None:
+    def _np_random(self) -> np.random.Generator | None:  # type: ignore[override]
         """The battery env's generator (what seeding checks read through ``unwrapped``)."""
         return self.env.unwrapped._np_random
 

@@ -220,7 +220,8 @@ class ClosedLoopAttack:
         zero = np.zeros_like(windows)
         h0, g0, roll0 = evaluate(zero)
         info: dict[str, Any] = {"iterations": 1, "history": [h0], "gradients": int(g0 is not None)}
-        best = (h0, zero, roll0, None)
+        best: tuple[float, np.ndarray, Any, str | None] = (h0, zero, roll0, None)
+        label: str | None  # the start of the best ascent (None: no perturbation)
         if self.delta > 0:
             starts = self._starts(g0, roll0, windows.shape)
             starts.insert(0, ("online", self._online_start(windows, real, x0, lo, hi)))

@@ -65,7 +65,7 @@ def daqp_model(inst: SolverInstance) -> tuple[Any, CondensedQP]:
 
     qp = condensed_qp(inst)
     energy = qp.g is not None
-    A = qp.g[None, :] if energy else np.zeros((0, qp.lo.size))
+    A = qp.g[None, :] if qp.g is not None else np.zeros((0, qp.lo.size))
     model = daqp.Model()
     upper, lower = np.r_[qp.hi, [qp.E] if energy else []], np.r_[qp.lo, [-1e30] if energy else []]
     model.setup(qp.H, qp.f(inst.base), A, upper, lower)

@@ -241,7 +241,8 @@ def sparse_qp(inst: SolverInstance) -> SparseQP:
     P = sp.kron(eye, sp.block_diag([2.0 * s.R, 2.0 * s.Q]), format="csc")
     stage = sp.hstack([sp.csc_matrix(-s.B), sp.identity(n)])
     link = sp.hstack([sp.csc_matrix((n, m)), sp.csc_matrix(-s.A)])
-    A_eq = (sp.kron(eye, stage) + sp.kron(sp.eye(T, k=-1), link)).tocsc()
+    # scipy-stubs type the hstack of two sparse matrices as the base class, which kron rejects
+    A_eq = (sp.kron(eye, stage) + sp.kron(sp.eye(T, k=-1), link)).tocsc()  # type: ignore[call-overload]
     Ax0, C = s.A @ inst.x0, s.C
 
     def b(S: np.ndarray) -> np.ndarray:

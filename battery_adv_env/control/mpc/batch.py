@@ -211,7 +211,8 @@ def _run_kernel(prob: tuple, X0: np.ndarray, S: np.ndarray, a: dict[str, np.ndar
     names = ("i", "f", "u", "x", "lam", "zul", "zuu", "zxl", "zxu", "g")
 
     def run(sl: slice) -> None:
-        solve_serial(prob, X0[sl], S[sl], *(a[k][sl] for k in names), *dims)
+        args = (prob, X0[sl], S[sl], *(a[k][sl] for k in names), *dims)
+        solve_serial(*args)
 
     run_chunks(X0.shape[0], run)
 

@@ -74,7 +74,13 @@ def warm_up() -> float:
             [0.5, 0.0],
         ),
     ):
-        kw = {"u_min": -1.0, "u_max": 1.0, "x_min": -5.0, "x_max": 5.0, "energy_budget": 3.0}
+        kw: dict[str, Any] = {
+            "u_min": -1.0,
+            "u_max": 1.0,
+            "x_min": -5.0,
+            "x_max": 5.0,
+            "energy_budget": 3.0,
+        }
         ctrl = MPCController(system, 4, **kw)
         ctrl.jacobian_with_plan(x0, S)
         ctrl.plan(np.asarray(x0, dtype=float), S + 0.1)  # the warm start from that plan

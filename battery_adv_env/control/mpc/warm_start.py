@@ -128,7 +128,7 @@ class WarmStart:
     """
 
     def __init__(self, kernel_args: tuple[Any, ...], screen: tuple[float, float]) -> None:
-        self._fdata, self._idata = qp.pack_problem(*kernel_args, screen)
+        self._fdata, self._idata = qp.pack_problem(*(*kernel_args, screen))
         T, m = kernel_args[5].shape
         n, p = kernel_args[2].shape
         self._dims = (T, n, m)

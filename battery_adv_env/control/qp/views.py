@@ -75,13 +75,14 @@ def c_view(a, shape):
         size *= d
     if size != a.size:
         raise ValueError("c_view: the shape does not match the array's size")
-    return _view(a, shape)
+    # numba types an intrinsic's call with its typing context as the first argument
+    return _view(a, shape)  # type: ignore[call-arg]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def c_flat(a):
     """``a.reshape(-1)`` for a C-contiguous ``a``: the flat view of `c_view`."""
-    return _view(a, (a.size,))
+    return _view(a, (a.size,))  # type: ignore[call-arg]  # numba: see c_view
 
 
 @njit(cache=True, error_model="numpy", inline="always")

@@ -25,11 +25,15 @@ the object of the closed-loop attacks' controller protocol (see
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from battery_adv_env.control.base import Plan
 from battery_adv_env.system import InputDrivenSystem
+
+if TYPE_CHECKING:
+    from battery_adv_env.control.reference import Bounds
 
 __all__ = ["FirstActionJacobians", "lqr_jacobians", "mpc_first_action", "mpc_jacobians"]
 
@@ -83,7 +87,7 @@ def _split(jac: np.ndarray, T: int, n: int, p: int) -> tuple[np.ndarray, np.ndar
 
 
 def mpc_jacobians(
-    system: InputDrivenSystem, horizon: int, bounds: object, plan: Plan
+    system: InputDrivenSystem, horizon: int, bounds: Bounds, plan: Plan
 ) -> tuple[np.ndarray, np.ndarray]:
     """Return ``(d u* / d x_0, d u* / d S_hat)`` of an MPC plan on its active set.
 
@@ -127,7 +131,7 @@ def mpc_jacobians(
 
 
 def mpc_first_action(
-    system: InputDrivenSystem, horizon: int, bounds: object, plan: Plan
+    system: InputDrivenSystem, horizon: int, bounds: Bounds, plan: Plan
 ) -> FirstActionJacobians:
     """Return the first-action rows of `mpc_jacobians` for an MPC plan.
 

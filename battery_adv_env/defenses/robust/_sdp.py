@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from typing import Any, cast
 
 import cvxpy as cp
 import numpy as np
@@ -110,7 +111,7 @@ class RobustSDP:
             return SDPSolution("infeasible", None, float("nan"), {}, status, iters)
         if self.u.value is None:
             return SDPSolution("error", None, float("nan"), {}, str(status), iters)
-        duals = {}
+        duals: dict[str, Any] = {}
         for name, (con, idx) in self.named.items():
             if name == "energy":
                 duals[name] = float(np.asarray(con.dual_value).reshape(-1)[0])
@@ -119,9 +120,8 @@ class RobustSDP:
             full[idx] = np.asarray(con.dual_value, dtype=float).reshape(-1)
             duals[name] = full
         out = "optimal" if status == cp.OPTIMAL else "inaccurate"
-        return SDPSolution(
-            out, np.array(self.u.value, dtype=float), float(self.lam.value), duals, status, iters
-        )
+        lam = float(cast(np.ndarray, self.lam.value))  # set with ``u``
+        return SDPSolution(out, np.array(self.u.value, dtype=float), lam, duals, status, iters)
 
 
 def sdp_multipliers(duals: dict, T: int, n: int, m: int) -> dict:

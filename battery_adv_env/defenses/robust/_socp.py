@@ -20,6 +20,7 @@ The matrices are assembled once per controller; a solve sets ``q`` and ``b``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import clarabel
 import numpy as np
@@ -135,8 +136,7 @@ class RobustSOCP:
             n_lin += 2 * F
         if self.has_E:
             row = np.concatenate([sigma, np.zeros(1 + P), np.ones(F), np.zeros(P)])
-            row = sp.csr_matrix(row[None, :])
-            blocks.append(row)
+            blocks.append(sp.csr_matrix(row[None, :]))
             n_lin += 1
         self.n_lin = n_lin
         return blocks, rhs
@@ -176,7 +176,7 @@ class RobustSOCP:
         n_hi, n_lo = self.hi_idx.size, self.lo_idx.size
         n_rh, n_rl = self.rh.size, self.rl.size
         cuts = self.P + np.cumsum([0, n_hi, n_lo, n_rh, n_rl])
-        out = {}
+        out: dict[str, Any] = {}
         for name, idx, _size, c in (
             ("u_upper", self.hi_idx, self.N, 0),
             ("u_lower", self.lo_idx, self.N, 1),
@@ -209,7 +209,7 @@ def _cone_rows(P: int, nvar: int, il: int, it: int, iw: int, h: np.ndarray):
 
 def socp_multipliers(duals: dict, T: int, n: int, m: int) -> dict:
     """Return `SOCPSolution.duals` in the plan's ``info["multipliers"]`` format."""
-    out = {}
+    out: dict[str, Any] = {}
     for name, size in (
         ("u_upper", T * m),
         ("u_lower", T * m),

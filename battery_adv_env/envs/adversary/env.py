@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Mapping, Sequence
-from typing import Any, ClassVar, SupportsFloat
+from typing import Any, ClassVar, SupportsFloat, cast
 
 import gymnasium as gym
 import numpy as np
@@ -406,7 +406,7 @@ class AdversaryEnv(gym.Env[np.ndarray, np.ndarray]):
         from battery_adv_env.attacks.base import norm_of
 
         d = self._perturbation(action)
-        info = {
+        info: dict[str, Any] = {
             "delta": self.delta,
             "reward_scale": self.reward_scale,
             "size": norm_of(d, self.norm),
@@ -427,15 +427,17 @@ class AdversaryEnv(gym.Env[np.ndarray, np.ndarray]):
             target_after=h1, increase=raw, step_increase=raw, plan_status=status, forecast=S_hat
         )
         self._done = True
-        return self._flat(self._obs), raw / self.reward_scale, True, False, info
+        obs = cast(dict[str, np.ndarray], self._obs)  # set by reset()
+        return self._flat(obs), raw / self.reward_scale, True, False, info
 
     def _step_sequential(
         self, d: np.ndarray, info: dict[str, Any]
     ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         t = self._t
-        tampered = np.array(self._obs["forecast"], dtype=float, copy=True)
+        seen = cast(dict[str, np.ndarray], self._obs)  # set by reset()
+        tampered = np.array(seen["forecast"], dtype=float, copy=True)
         tampered[: self.rows] += d
-        u = self.victim.act({**self._obs, "forecast": tampered})
+        u = self.victim.act({**seen, "forecast": tampered})
         obs, _, _, _, inner = self.base.step(u)
         before = self._running
         self._running = next_running_target(

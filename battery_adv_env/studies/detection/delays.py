@@ -158,7 +158,7 @@ def detection_delays(
     series = np.asarray(demands, dtype=float)
     rows = []
     for i in range(series.shape[0]):
-        kw = {
+        kw: dict[str, Any] = {
             "episode_length": T,
             "false_alarm_rate": false_alarm_rate,
             "forecaster": forecaster,

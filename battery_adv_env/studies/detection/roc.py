@@ -57,7 +57,7 @@ def roc_curve(clean: Any, attacked: Any) -> tuple[np.ndarray, np.ndarray, np.nda
         ([0.0, 0.0, 0.0, 0.5, 1.0], [0.0, 0.5, 1.0, 1.0, 1.0])
     """
     neg, pos = _scores(clean, "clean"), _scores(attacked, "attacked")
-    thresholds = np.r_[np.inf, np.unique(np.r_[neg, pos])[::-1]]
+    thresholds: np.ndarray = np.r_[np.inf, np.unique(np.r_[neg, pos])[::-1]]
     neg_sorted, pos_sorted = np.sort(neg), np.sort(pos)
     fpr = 1.0 - np.searchsorted(neg_sorted, thresholds, side="left") / neg.size
     tpr = 1.0 - np.searchsorted(pos_sorted, thresholds, side="left") / pos.size
@@ -167,9 +167,11 @@ def detection_study(
     ctrl, x0 = LQRController(system, T), system.check_x0(x0)
     rng = np.random.default_rng(seed)
     made = {(a, float(d)): attacks[a](float(d)) for a in attacks for d in deltas}
-    clean = {k: [] for k in detectors}
+    clean: dict[str, list] = {k: [] for k in detectors}
     hit: dict[tuple[str, str, float], list] = {(k, a, d): [] for k in detectors for a, d in made}
-    cost0, cost_att, size = [], {key: [] for key in made}, {key: [] for key in made}
+    cost_att: dict[tuple[str, float], list] = {key: [] for key in made}
+    size: dict[tuple[str, float], list] = {key: [] for key in made}
+    cost0 = []
     for i in range(len(data)):
         S = data.realised[i]
         F = forecaster.sample(np.repeat(S[None], n_draws, axis=0), rng, axis=1)
@@ -182,7 +184,9 @@ def detection_study(
             size[key].append([r.size for r in results])
             cost_att[key].append(_lqr_costs(ctrl, x0, Fa, S))
             for name, det in detectors.items():
-                hit[(name, *key)].append(det.score_samples(Fa, _evidence(det, data, i, n_draws)))
+                hit[(name, key[0], key[1])].append(
+                    det.score_samples(Fa, _evidence(det, data, i, n_draws))
+                )
     c0 = np.concatenate(cost0)
     rows, clean_all, att_all = [], {k: np.concatenate(v) for k, v in clean.items()}, {}
     for (name, a, d), chunks in hit.items():

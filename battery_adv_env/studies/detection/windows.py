@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pandas as pd
@@ -90,7 +90,8 @@ def pjm_detection_data(
         from battery_adv_env.data import load_pjm
 
         series = load_pjm(region, data_path, units="GW")
-    index, values = series.index, series.to_numpy(dtype=float)
+    # a DatetimeIndex (of `load_pjm`, or the caller's series)
+    index, values = cast(pd.DatetimeIndex, series.index), series.to_numpy(dtype=float)
     if starts is None and year is None:
         from battery_adv_env.data import PAPER_PJM_STARTS
 
@@ -112,7 +113,7 @@ def pjm_detection_data(
         raise ValueError(f"no window of `hours`={hours} with `lookback`={lookback} in {year!r}")
     realised = np.stack([values[i : i + hours] for i in pos])[..., None]
     history = np.stack([values[i - lookback : i] for i in pos])[..., None]
-    ids = tuple(f"{region} {index[i]:%Y-%m-%d %H:%M}" for i in pos)
+    ids = tuple(f"{region} {index[int(i)]:%Y-%m-%d %H:%M}" for i in pos)
     return DetectionData(realised, history, ids)
 
 

@@ -126,7 +126,8 @@ def _run_datasets(
     Returns:
         The frames, ``lambda1`` and the timings, by dataset.
     """
-    frames, lambda1, timings = [], {}, {}
+    frames, lambda1 = [], {}
+    timings: dict[str, float] = {}
     for name in datasets:
         if name not in proto.datasets:
             raise ValueError(
@@ -244,14 +245,17 @@ def _dataset_runs(
         *spec.constraint_attacks,
         *(a for a in extra_attacks if a not in spec.constraint_attacks),
     )
-    mpc = {
+    mpc: dict[str, Any] = {
         "attacks": constraint,
         "controller": "mpc",
         "controller_options": {"u_min": spec.u_min, "u_max": spec.u_max},
         "method": method,
         "steps": steps,
     }
-    runs = [("LQR", evaluate, {"attacks": cost, "controller": "lqr"}), ("MPC", evaluate, mpc)]
+    runs: list[tuple[str, Any, dict[str, Any]]] = [
+        ("LQR", evaluate, {"attacks": cost, "controller": "lqr"}),
+        ("MPC", evaluate, mpc),
+    ]
     if closed_loop:
         # the transferred attacks next to the closed-loop ones (white-box and online)
         closed = (*constraint, *(a for a in CLOSED_LOOP_ATTACKS if a not in constraint))

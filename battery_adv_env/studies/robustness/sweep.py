@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pandas as pd
@@ -235,7 +235,8 @@ def certified_costs(
     system = paper_system()
     values = np.asarray(series.values, dtype=float)
     out = np.full(len(rows), np.nan)
-    for (name, idx, budget), group in rows.groupby(["controller", "series", "budget"], sort=False):
+    for key, group in rows.groupby(["controller", "series", "budget"], sort=False):
+        name, idx, budget = cast(tuple[str, Any, Any], key)
         if name in ROBUST_FACTORS and ROBUST_FACTORS[name] < 1.0:
             continue
         real = values[int(idx)]

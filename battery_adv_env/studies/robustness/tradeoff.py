@@ -93,7 +93,9 @@ def _study(
     system, x0, T = ctrl.system, ctrl.system.check_x0(1.0), ctrl.horizon
     psi, rng, forecaster = system.lift(T).Psi, np.random.default_rng(seed), DayAheadForecast()
     clean, cost0 = [], []
-    scores, extra, binds = ({key: [] for key in made} for _ in range(3))
+    scores: dict[tuple[str, float], list] = {key: [] for key in made}
+    extra: dict[tuple[str, float], list] = {key: [] for key in made}
+    binds: dict[tuple[str, float], list] = {key: [] for key in made}
     for S in data.realised:
         F = forecaster.sample(np.repeat(S[None], n_draws, axis=0), rng, axis=1)
         E, evidence = (F - S).reshape(n_draws, -1), np.repeat(S[None], n_draws, axis=0)
@@ -293,7 +295,9 @@ def tradeoff_markdown(frame: pd.DataFrame) -> str:
     attacks += [a for a in dict.fromkeys(frame["attack"]) if a not in attacks]
     head = ["dataset", "δ"] + [f"{a}: {c}" for a in attacks for c in ("ΔJ (%)", "detected")]
     lines = ["| " + " | ".join(head) + " |", "|---|" + "---:|" * (len(head) - 1)]
-    cells = {(r.dataset, r.delta, r.attack): r for r in frame.itertuples(index=False)}
+    cells: dict[tuple, Any] = {
+        (r.dataset, r.delta, r.attack): r for r in frame.itertuples(index=False)
+    }
     for name in dict.fromkeys(frame["dataset"]):
         for delta in sorted(set(frame.loc[frame["dataset"] == name, "delta"])):
             row = [str(name).upper(), f"{delta:.3g}"]
@@ -348,7 +352,10 @@ def tradeoff_report(
     from battery_adv_env.studies.detection.roc import DetectionStudy
     from battery_adv_env.studies.paper.protocol import paper_protocol
 
-    frames, roc_rows, clean, attacked = [], [], {}, {}
+    frames: list[pd.DataFrame] = []
+    roc_rows: list[dict[str, Any]] = []
+    clean: dict[str, np.ndarray] = {}
+    attacked: dict[tuple[str, str, float], np.ndarray] = {}
     for name in datasets:
         common = {"false_alarm_rate": false_alarm_rate, "seed": seed, "data_path": data_path}
         plain, neg, pos = tradeoff_study(name, keep_scores=True, **common)
