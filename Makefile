@@ -1,6 +1,6 @@
 # battery-adv-env: two commands on a fresh machine.
 #   make demo   create .venv, install, run the paper reproduction
-#   make test   create .venv, install, lint + format check + tests + doctests
+#   make test   create .venv, install, lint + format check + type check + tests + doctests
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV ?= .venv
@@ -12,7 +12,7 @@ export OPENBLAS_NUM_THREADS ?= 1
 export MPLBACKEND ?= Agg
 export PIP_CONSTRAINT := $(abspath constraints.txt)
 
-.PHONY: demo test bench readme warmup lint format clean install
+.PHONY: demo test bench readme warmup lint typecheck format clean install
 
 install: $(VENV)/.installed
 
@@ -42,6 +42,7 @@ warmup: install
 test: install
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	@$(MAKE) --no-print-directory typecheck
 	@$(MAKE) --no-print-directory warmup
 	$(BIN)/python -m pytest
 
@@ -52,9 +53,13 @@ lint: install
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
+# mypy on battery_adv_env and agents ([tool.mypy] in pyproject.toml: the py.typed marker's promise).
+typecheck: install
+	$(BIN)/python -m mypy
+
 format: install
 	$(BIN)/ruff check --fix .
 	$(BIN)/ruff format .
 
 clean:
-	rm -rf $(VENV) .pytest_cache build *.egg-info
+	rm -rf $(VENV) .pytest_cache .mypy_cache build *.egg-info

@@ -12,9 +12,12 @@ import pickle
 import zipfile
 from pathlib import Path
 from types import ModuleType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from agents.model_files import ModelFileError
+
+if TYPE_CHECKING:
+    from stable_baselines3.common.base_class import BaseAlgorithm
 
 __all__ = [
     "ALGOS",
@@ -81,7 +84,7 @@ def require_rl() -> tuple[ModuleType, ModuleType]:
 ALGOS = ("ppo", "sac", "td3")
 
 
-def algo_class(algo: str) -> type:
+def algo_class(algo: str) -> type[BaseAlgorithm]:
     """Return the SB3 class of ``algo`` ("ppo", "sac" or "td3").
 
     Raises:

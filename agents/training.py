@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from agents._extras import ALGOS, require_torch
 from battery_adv_env._validation import check_nonnegative_int, check_positive_int
@@ -113,7 +113,8 @@ def progress_callback(total: int, progress: bool = True) -> Any:
 
         def _on_step(self) -> bool:
             self.bar.update(self.training_env.num_envs)
-            if self.bar.n > self.bar.total:  # PPO finishes its last rollout past the total
+            # PPO finishes its last rollout past the total (set above: not None)
+            if self.bar.n > cast(float, self.bar.total):
                 self.bar.total = self.bar.n
             return True
 

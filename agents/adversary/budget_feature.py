@@ -12,12 +12,15 @@ model whose metadata has "budget_ref".
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
 import numpy as np
 
 from battery_adv_env.envs.adversary.spaces import check_delta
+
+if TYPE_CHECKING:
+    from battery_adv_env.envs.adversary.env import AdversaryEnv
 
 __all__ = ["BudgetFeature", "budget_entry"]
 
@@ -68,7 +71,7 @@ class BudgetFeature(gym.ObservationWrapper):
         """Reset the env (at the budget of the "delta" option, if given)."""
         options = dict(options or {})
         if "delta" in options:
-            base = self.env.unwrapped
+            base = cast("AdversaryEnv", self.env.unwrapped)
             if not getattr(base, "relative_reward", False):
                 raise ValueError(
                     "a `delta` reset option needs the sequential relative reward "
@@ -79,5 +82,5 @@ class BudgetFeature(gym.ObservationWrapper):
 
     def observation(self, observation: Any) -> np.ndarray:
         """The env's observation with ``log(delta / delta_ref)`` appended (float32)."""
-        entry = budget_entry(self.env.unwrapped.delta, self.delta_ref)
+        entry = budget_entry(cast("AdversaryEnv", self.env.unwrapped).delta, self.delta_ref)
         return np.append(np.asarray(observation, dtype=np.float32), entry)

@@ -146,7 +146,7 @@ def compare_attacks(
     frame = evaluate(series, attacks=[LEARNED_ATTACK, *setting.baselines], **common)
     means = frame.groupby("attack")[setting.metric].mean()
     row: dict[str, Any] = {"setting": setting.name, "n": len(series), "delta": delta}
-    row.update({a: float(v) for a, v in means.items()})
+    row.update({str(a): float(v) for a, v in means.items()})
     if setting.metric == "max_u":
         pgd = evaluate(series, attacks=["max_u"], method="pgd", steps=pgd_steps, **common)
         row["max_u_pgd"] = float(pgd[pgd["attack"] == "max_u"]["max_u"].mean())
@@ -200,6 +200,7 @@ def compare_sequential(
         data_path=data_path,
     )
     rows = []
+    delta: Any  # a groupby key (pandas types it as any scalar)
     for delta, part in table.groupby("delta", sort=True):
         pct = part.set_index("attack")["increase_pct"]
         white, learned = float(pct["white-box closed loop"]), float(pct["learned sequential"])

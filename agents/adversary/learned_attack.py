@@ -218,7 +218,7 @@ class LearnedAttack(Attack):
             return None, float("nan")
         from battery_adv_env.attacks.targets import evaluate_target, make_target
 
-        h = int(getattr(ctrl, "horizon", S.shape[0]))
+        h = int(getattr(ctrl, "horizon", int(S.shape[0])))
         x0 = ctrl.system.check_x0(x0)
         tgt = make_target(self.target, system=ctrl.system, controller=ctrl)
 

@@ -156,8 +156,8 @@ def find_model(
             f"p={p}, norm={norm!r} ({_trained_against(models, source.is_file())}); "
             "train one with `battery-adv train-adversary`"
         )
-    _, path, meta = min(fits, key=lambda f: (f[0], f[1]))
-    return Path(path), meta
+    _, best, meta = min(fits, key=lambda f: (f[0], f[1]))
+    return Path(best), meta
 
 
 def _learned_factory(ctx: Any) -> LearnedAttack:

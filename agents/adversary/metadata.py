@@ -30,6 +30,7 @@ __all__ = [
 #: The ``format`` field of an adversary's metadata file.
 METADATA_FORMAT = "battery-adv-adversary/1"
 
+_REQUIRED: tuple[str, ...]
 _REQUIRED = ("algo", "mode", "delta", "norm", "action_map", "rows", "window", "n", "p")
 _REQUIRED += ("episode_length", "obs_loc", "obs_scale", "obs_clip")
 

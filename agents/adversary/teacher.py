@@ -25,7 +25,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import scipy.linalg
@@ -187,10 +187,11 @@ def search_family(
         top = int(np.argmax(scores))
         if scores[top] > best_score:
             best_score = float(scores[top])
-            best = FeedbackFamily(float(sign), *map(float, thetas[top]), r0)
+            best = FeedbackFamily(float(sign), float(thetas[top, 0]), float(thetas[top, 1]), r0)
         elite = thetas[np.argsort(scores)[-max(2, population // 4) :]]
         mean, spread = elite.mean(0), np.maximum(elite.std(0), 0.05)
-    return best, best_score
+    # set at the first iteration: a member's score is finite (returns are), above -inf
+    return cast(FeedbackFamily, best), best_score
 
 
 def teacher_labels(

@@ -12,7 +12,7 @@ import functools
 import importlib
 import json
 import warnings
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -172,7 +172,7 @@ def _train_env(env_id: str, make: Mapping[str, Any], seed: int, out: Path, n_env
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
     files = [str(out / ("train" if i == 0 else f"train_{i}")) for i in range(n_envs)]
-    factories = [
+    factories: list[Callable[[], Any]] = [
         functools.partial(_monitored, env_id, dict(make), seed + i, files[i]) for i in range(n_envs)
     ]
     return SubprocVecEnv(factories)

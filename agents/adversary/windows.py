@@ -8,9 +8,12 @@ side, and `held_out_comparison_series` gives the held-out series of the comparis
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from battery_adv_env.envs.adversary.env import AdversaryEnv
 
 __all__ = [
     "ARIMA_EVAL_SEEDS",
@@ -121,7 +124,7 @@ def make_adversary_env(
     env = gym.make(env_id, **kwargs)
     if split is not None:
         train, held = holdout_windows(env)
-        env.unwrapped.windows = train if split == "train" else held
+        cast("AdversaryEnv", env.unwrapped).windows = train if split == "train" else held
     return env
 
 

@@ -25,12 +25,15 @@ The attacks:
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
 import numpy as np
 
 from battery_adv_env._validation import check_real
+
+if TYPE_CHECKING:
+    from battery_adv_env.envs.battery import BatteryStorageEnv
 
 __all__ = ["AUGMENTATION_ATTACKS", "AttackAugmentation", "check_adversarial"]
 
@@ -123,8 +126,9 @@ class AttackAugmentation(gym.Wrapper):
             opts["delta_max"],
             opts["p_attack"],
         )
-        self.system = env.unwrapped.system
-        self.window = env.observation_space["forecast"].shape[0]
+        self.system = cast("BatteryStorageEnv", env.unwrapped).system
+        space: Any = env.observation_space  # the battery env's Dict space
+        self.window = space["forecast"].shape[0]
         self.victim: Any = None
         self._rng = np.random.default_rng(0)
         self._attack: Any = None

@@ -60,8 +60,9 @@ def run_closed_loop(
 
     env: Any = gym.make(env_id, **env_kwargs)
     if attack is not None:
-        if callable(getattr(attack, "reset", None)):
-            attack.reset()
+        reset = getattr(attack, "reset", None)
+        if callable(reset):
+            reset()
         env = ForecastAttack(env, attack)
     obs, _ = env.reset(seed=0, options={"window": seed})
     if callable(getattr(controller, "reset", None)):

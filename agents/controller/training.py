@@ -139,7 +139,9 @@ def train_controller(
     meta["n_envs"] = n_envs
     if augment is not None:
         _bind_live_policy(train_env, model, meta, augment)
-    evals = dict(eval_freq=eval_freq, n_eval_episodes=n_eval_episodes, progress=progress)
+    evals: dict[str, Any] = dict(
+        eval_freq=eval_freq, n_eval_episodes=n_eval_episodes, progress=progress
+    )
     seconds, model_path = learn_and_save(model, eval_env, timesteps, out, tb_log_name=algo, **evals)
     meta["train_seconds"] = seconds
     meta_path = model_path.with_suffix(".json")

@@ -64,7 +64,8 @@ def _tanh_mean_policy() -> type:
         def _build(self, lr_schedule: Any) -> None:
             super()._build(lr_schedule)
             self.action_net = nn.Sequential(self.action_net, nn.Tanh())
-            self.optimizer = self.optimizer_class(
+            # SB3 types optimizer_class as type[Optimizer], whose __init__ takes no lr
+            self.optimizer = self.optimizer_class(  # type: ignore[call-arg]
                 self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
             )
 

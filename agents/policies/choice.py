@@ -139,7 +139,7 @@ def conv_choice_policy(conv_score_policy: type) -> type:
 
     dist_class = one_hot_categorical()
 
-    class ConvChoicePolicy(conv_score_policy):  # type: ignore[misc, valid-type]
+    class ConvChoicePolicy(conv_score_policy):
         """PPO actor-critic: a 1-D conv's per-time-step scores are the logits of the choice."""
 
         def _build(self, lr_schedule: Any) -> None:

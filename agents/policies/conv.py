@@ -19,7 +19,7 @@ The class is built by `conv_score_policy` (torch imported only then);
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 __all__ = ["conv_score_policy"]
 
@@ -145,7 +145,7 @@ def conv_score_policy() -> type:
         ) -> None:
             if kernel_size < 1 or kernel_size % 2 == 0:
                 raise ValueError(f"`kernel_size` must be odd and >= 1, got {kernel_size!r}")
-            self._conv_args = dict(
+            self._conv_args: dict[str, Any] = dict(
                 n=int(n),
                 p=int(p),
                 channels=int(channels),
@@ -156,13 +156,14 @@ def conv_score_policy() -> type:
             super().__init__(*args, **kwargs)
 
         def _build_mlp_extractor(self) -> None:
-            rows = int(self.action_space.shape[0]) // self._conv_args["p"]
+            rows = int(cast(tuple[int, ...], self.action_space.shape)[0]) // self._conv_args["p"]
             self.mlp_extractor = extractor(self.features_dim, rows=rows, **self._conv_args)
 
         def _build(self, lr_schedule: Any) -> None:
             super()._build(lr_schedule)
             self.action_net = nn.Tanh()  # the conv's last layer is the score
-            self.optimizer = self.optimizer_class(
+            # SB3 types optimizer_class as type[Optimizer], whose __init__ takes no lr
+            self.optimizer = self.optimizer_class(  # type: ignore[call-arg]
                 self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
             )
 
