@@ -8,14 +8,14 @@ imported from that module on first access, so importing the package stays light
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
 __all__ = ["lazy_exports"]
 
 
 def lazy_exports(
-    package: str, where: Mapping[str, str], eager: Mapping[str, Any] | None = None
+    package: str, where: Mapping[str, str], eager: Iterable[str] | None = None
 ) -> tuple[Callable[[str], Any], Callable[[], list[str]]]:
     """Return a package's ``__getattr__`` and ``__dir__`` for the names of ``where``.
 

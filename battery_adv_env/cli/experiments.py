@@ -305,7 +305,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             f"--closed-loop-horizon {args.closed_loop_horizon} must be <= the series' "
             f"length {T} (--dataset {args.dataset})"
         )
-    options = None
+    options: Any = None
     if args.controller in ("mpc", "robust_mpc"):
         options = {
             "u_min": proto.u_min if args.u_min is None else args.u_min,

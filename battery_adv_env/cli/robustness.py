@@ -24,7 +24,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
     if args.learned_model is not None and not Path(args.learned_model).is_file():
         raise ValueError(f"--learned-model {args.learned_model}: the file does not exist")
     models = {"rl": args.rl_model, "rl_adv": args.rl_adv_model}
-    policies = None
+    policies: dict[str, Any] | None = None
     if any(models.values()):
         if args.load_policies is None:
             raise ValueError("`--rl-model` needs the agents package (pip install -e '.[rl]')")
