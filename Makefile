@@ -1,6 +1,7 @@
 # battery-adv-env: two commands on a fresh machine.
 #   make demo   create .venv, install, run the paper reproduction
-#   make test   create .venv, install, lint + format check + tests + doctests
+#   make test   create .venv, install, lint + format check + docs build + tests + doctests
+#   make docs   build the documentation site into site/ (warnings are errors); open site/index.html
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV ?= .venv
@@ -11,8 +12,11 @@ export BATTERY_ADV_DATA ?= $(abspath $(CURDIR)/../shared/data/pjm)
 export OPENBLAS_NUM_THREADS ?= 1
 export MPLBACKEND ?= Agg
 export PIP_CONSTRAINT := $(abspath constraints.txt)
+# Silence the banners MkDocs' plugins print about a future MkDocs 2 (they are not build warnings).
+export NO_MKDOCS_2_WARNING ?= 1
+export DISABLE_MKDOCS_2_WARNING ?= true
 
-.PHONY: demo test bench readme warmup lint format clean install
+.PHONY: demo test docs serve bench readme warmup lint format clean install
 
 install: $(VENV)/.installed
 
@@ -23,7 +27,7 @@ $(VENV)/.installed: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet torch==2.13.0
-	$(BIN)/python -m pip install --quiet -e ".[rl,dask,dev,bench]"
+	$(BIN)/python -m pip install --quiet -e ".[rl,dask,dev,bench,docs]"
 	$(BIN)/python -c "from battery_adv_env.control.mpc import warm_up; print(f'MPC kernels compiled ahead of time in {warm_up():.1f} s')"
 	touch $@
 
@@ -43,7 +47,18 @@ test: install
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	@$(MAKE) --no-print-directory warmup
+	@$(MAKE) --no-print-directory docs
 	$(BIN)/python -m pytest
+
+# The site (mkdocs.yml, sources in docs/): guides, the API reference generated from the packages'
+# __all__, the examples gallery (each script run with its QUICK arguments) and the results pages
+# generated from docs/results/. --strict: any warning (a broken link or reference) fails the build.
+docs: warmup
+	$(BIN)/mkdocs build --strict
+
+# Preview the site at http://127.0.0.1:8000 while editing.
+serve: install
+	$(BIN)/mkdocs serve
 
 bench: install
 	$(BIN)/battery-adv bench
@@ -57,4 +72,4 @@ format: install
 	$(BIN)/ruff format .
 
 clean:
-	rm -rf $(VENV) .pytest_cache build *.egg-info
+	rm -rf $(VENV) .pytest_cache build *.egg-info site .cache
