@@ -41,6 +41,7 @@ plugins:
       scripts:
         - docs/_gen/gen_index.py
         - docs/_gen/gen_reference.py
+        - docs/_gen/gen_cli.py
         - docs/_gen/gen_results.py
         - docs/_gen/gen_gallery.py
   - literate-nav:

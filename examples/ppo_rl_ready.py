@@ -20,6 +20,9 @@ import argparse
 import dataclasses
 from dataclasses import dataclass
 
+#: Small arguments: the docs build and tests/test_examples.py run the script with them.
+QUICK = ["--timesteps", "256", "--n-envs", "2", "--eval-seeds", "2"]
+
 
 @dataclass
 class Args:
@@ -31,6 +34,10 @@ class Args:
     """SB3's default PPO hyperparameters instead of the zoo's CartPole-v1 ones"""
     seed: int = 0
     """seed of PPO and the training envs"""
+    n_envs: int = 8
+    """training envs, one process each (the zoo's 8)"""
+    eval_seeds: int = 30
+    """held-out evaluation episodes, seeds 1 .. eval_seeds"""
 
 
 def main(args: Args) -> None:
@@ -43,7 +50,7 @@ def main(args: Args) -> None:
     from battery_adv_env.wrappers import RLReady
 
     torch.set_num_threads(1)
-    venv = make_vec_env(args.env_id, n_envs=8, seed=args.seed, vec_env_cls=SubprocVecEnv,
+    venv = make_vec_env(args.env_id, n_envs=args.n_envs, seed=args.seed, vec_env_cls=SubprocVecEnv,
                         wrapper_class=RLReady)  # fmt: skip
     zoo = dict(n_steps=32, batch_size=256, gae_lambda=0.8, gamma=0.98, n_epochs=20, ent_coef=0.0,
                learning_rate=lambda p: 1e-3 * p, clip_range=lambda p: 0.2 * p)  # fmt: skip
@@ -52,9 +59,9 @@ def main(args: Args) -> None:
     venv.close()
 
     # evaluation on held-out seeds, against the env's MPC (the library's own comparison)
-    res = compare_to_mpc(model, args.env_id, seeds=range(1, 31))
+    res = compare_to_mpc(model, args.env_id, seeds=range(1, args.eval_seeds + 1))
     print(
-        f"mean cost J over seeds 1..30: PPO {res['ppo_mean_cost']:.4g}, "
+        f"mean cost J over seeds 1..{args.eval_seeds}: PPO {res['ppo_mean_cost']:.4g}, "
         f"MPC {res['mpc_mean_cost']:.4g}, ratio {res['mean_cost_ratio']:.3f}"
     )
 

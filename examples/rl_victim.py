@@ -22,6 +22,10 @@ from battery_adv_env._validation import check_nonnegative_int, check_positive_in
 CHECKS = {"timesteps": flag_type(check_positive_int), "seed": flag_type(check_nonnegative_int)}
 
 
+#: Small arguments: the docs build and tests/test_examples.py run the script with them.
+QUICK = ["--timesteps", "256", "--out", "rl_victim"]
+
+
 @dataclass
 class Args:
     algo: str = "ppo"

@@ -34,6 +34,10 @@ CHECKS = {
 }
 
 
+#: Small arguments: the docs build and tests/test_examples.py run the script with them.
+QUICK = ["--timesteps", "256", "--out", "adversary"]
+
+
 @dataclass
 class Args:
     env_id: str = "BatteryAdv/AdversaryARIMA-OneShot-v0"

@@ -176,7 +176,7 @@ def main() -> None:
     pkgs = packages()
     entries = plan(pkgs)
     owner = home(entries)
-    nav = []
+    nav = ["- [Command line](cli.md)"]
     for pkg in pkgs:
         path = page_path(pkg)
         with mkdocs_gen_files.open(path, "w") as page:
