@@ -34,10 +34,13 @@ $(VENV)/.installed: pyproject.toml constraints.txt
 demo: install
 	$(BIN)/battery-adv reproduce --out results
 
-# Regenerate the README's results section and the figures it shows (docs/results/).
+# Regenerate the README's results section and the figures it shows (docs/results/), and the
+# benchmark table of the docs (docs/guide/bench.md, copied to docs/results/bench.md). The other
+# generated sections: `battery-adv robustness --readme docs/robustness.md` and
+# `battery-adv bench --solvers --readme docs/guide/bench.md` (see docs/guide/cli.md).
 readme: install
 	$(BIN)/battery-adv reproduce --out docs/results --readme README.md
-	$(BIN)/battery-adv bench --readme README.md > docs/results/bench.md
+	$(BIN)/battery-adv bench --readme docs/guide/bench.md > docs/results/bench.md
 
 # The numba MPC kernels compile once (4 to 9 minutes on a fresh 2-core machine) and are cached on disk.
 warmup: install

@@ -54,7 +54,8 @@ def parse(argv: list[str] | None = None) -> Args:
 def main(args: Args) -> dict:
     import matplotlib.pyplot as plt
 
-    from battery_adv_env.evaluation import evaluate, paper_series, summarize
+    from battery_adv_env.evaluation import evaluate, summarize
+    from battery_adv_env.studies import paper_series
 
     series = paper_series(args.dataset).values[: args.series]  # shape (n, T)
     options = BOX[args.dataset] if args.controller == "mpc" else None

@@ -9,6 +9,7 @@ The site itself is built by ``make docs`` (``mkdocs build --strict``), which
 """
 
 import doctest
+import importlib
 import os
 import re
 import runpy
@@ -99,3 +100,34 @@ def test_home_page_links_point_into_the_site():
     assert "](docs/" not in home
     assert "](guide/control.md)" in home
     assert "](gallery/ppo_rl_ready.md)" in home
+
+
+def _resolves(dotted: str) -> bool:
+    parts = dotted.split(".")
+    for cut in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:cut]))
+        except ImportError:
+            continue
+        try:
+            for attr in parts[cut:]:
+                obj = getattr(obj, attr)
+        except AttributeError:
+            return False
+        return True
+    return False
+
+
+DOTTED = re.compile(r"\b((?:battery_adv_env|agents)(?:\.[A-Za-z_]\w*)+)")
+
+
+@pytest.mark.parametrize(
+    "page",
+    [*PAGES, ROOT / "README.md"],
+    ids=lambda p: p.relative_to(ROOT).as_posix(),
+)
+def test_named_modules_and_objects_exist(page):
+    text = page.read_text(encoding="utf-8")
+    names = sorted({m.group(1) for m in DOTTED.finditer(text)} - {"agents.md"})
+    missing = [name for name in names if not _resolves(name)]
+    assert not missing, f"{page.name} names what the package does not have: {missing}"

@@ -326,7 +326,7 @@ def add_experiment_commands(subparsers: Any) -> None:
     rep.add_argument(
         "--readme",
         default=None,
-        help="rewrite the results section of this README (between the markers)",
+        help="rewrite the results section of this Markdown file (README.md), between the markers",
     )
     _add_common(rep)
     rep.set_defaults(func=_cmd_reproduce)

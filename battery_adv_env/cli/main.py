@@ -17,9 +17,9 @@ from battery_adv_env._validation import check_positive_int, flag_type
 
 __all__ = ["BENCH_MARKERS", "SOLVER_MARKERS", "main"]
 
-#: The README lines between which ``battery-adv bench --readme`` writes its table.
+#: The lines of a Markdown file (docs/guide/bench.md) between which ``bench --readme`` writes.
 BENCH_MARKERS = ("<!-- bench:start -->", "<!-- bench:end -->")
-#: The README lines between which ``battery-adv bench --solvers --readme`` writes its table.
+#: The lines between which ``bench --solvers --readme`` writes (docs/guide/bench.md).
 SOLVER_MARKERS = ("<!-- solvers:start -->", "<!-- solvers:end -->")
 
 
@@ -101,7 +101,11 @@ def build_parser() -> argparse.ArgumentParser:
         "OSQP, Clarabel and cvxpy on the same instances (the `bench` extra); --repeats: "
         "forecasts per row; --readme writes between <!-- solvers:start/end -->",
     )
-    bench.add_argument("--readme", default=None, help="also write the table into this README")
+    bench.add_argument(
+        "--readme",
+        default=None,
+        help="also write the table between the markers of this Markdown file (docs/guide/bench.md)",
+    )
     bench.set_defaults(func=_cmd_bench)
 
     from battery_adv_env.cli.agents import add_agent_commands

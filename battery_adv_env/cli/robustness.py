@@ -97,7 +97,8 @@ def add_robustness_command(subparsers: Any, *, load_policies: Any = None) -> Non
     rob.add_argument(
         "--readme",
         default=None,
-        help="also write the summary between <!-- robustness:start/end --> of this README",
+        help="also write the summary between <!-- robustness:start/end --> of this Markdown file "
+        "(docs/robustness.md)",
     )
     rob.add_argument("--no-progress", action="store_true", help="no progress bar")
     rob.set_defaults(func=_cmd_robustness, load_policies=load_policies)

@@ -28,7 +28,7 @@ def commands(
 def main() -> None:
     """Write ``reference/cli.md``."""
     os.environ["COLUMNS"] = "100"  # argparse wraps its help to the terminal width
-    from battery_adv_env.cli import build_parser
+    from battery_adv_env.cli.main import build_parser
 
     lines = [
         "# Command line: `battery-adv`",

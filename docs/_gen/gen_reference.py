@@ -14,11 +14,13 @@ from __future__ import annotations
 
 import ast
 import importlib
+import inspect
 import pkgutil
 import sys
 from pathlib import Path
 from types import ModuleType
 
+import griffe
 import mkdocs_gen_files
 
 #: The top-level packages whose sub-packages are documented.
@@ -110,6 +112,45 @@ def target(package: ModuleType, name: str) -> str:
     return f"{module_name}.{name}"
 
 
+def static_paths(roots: tuple[str, ...] = ROOTS) -> set[str]:
+    """The dotted paths of every class and function griffe finds in the sources of ``roots``."""
+    found: set[str] = set()
+
+    def walk(obj: griffe.Object) -> None:
+        for member in obj.members.values():
+            if member.is_alias:
+                continue
+            found.add(member.path)
+            if member.is_module or member.is_class:
+                walk(member)
+
+    for root in roots:
+        walk(griffe.load(root, resolve_aliases=False))
+    return found
+
+
+def runtime_section(name: str, obj: object) -> list[str]:
+    """A section for an object built at run time (griffe cannot read it from the source)."""
+    try:
+        signature = f"{name}{inspect.signature(obj)}"
+    except (TypeError, ValueError):
+        signature = name
+    kind = "class" if isinstance(obj, type) else "def"
+    doc = inspect.getdoc(obj) or ""
+    return [
+        f"## `{name}`",
+        "",
+        f"Built at run time by `{getattr(obj, '__module__', '?')}` (its docstring as written):",
+        "",
+        "```text",
+        f"{kind} {signature}",
+        "",
+        doc,
+        "```",
+        "",
+    ]
+
+
 def page_path(package: ModuleType) -> str:
     """The reference page of ``package``, relative to the docs."""
     return f"reference/{package.__name__}.md"
@@ -132,8 +173,13 @@ def home(entries: dict[str, list[tuple[str, str]]]) -> dict[str, str]:
     return owner
 
 
-def render(package: ModuleType, names: list[tuple[str, str]], owner: dict[str, str]) -> str:
-    """The Markdown of one reference page."""
+def render(
+    package: ModuleType,
+    names: list[tuple[str, str]],
+    owner: dict[str, str],
+    static: set[str] | None = None,
+) -> str:
+    """The Markdown of one reference page (``static``: the paths mkdocstrings can read)."""
     pkg, package = package, package.__name__
     lines = [
         f"# `{package}`",
@@ -149,7 +195,11 @@ def render(package: ModuleType, names: list[tuple[str, str]], owner: dict[str, s
     elsewhere = [(n, p) for n, p in names if owner[p] != package]
     objects = [(n, p) for n, p in documented if is_documented_object(getattr(pkg, n))]
     constants = [n for n, p in documented if not is_documented_object(getattr(pkg, n))]
-    lines += [f"::: {path}\n" for _, path in objects]
+    for name, path in objects:
+        if static is None or path in static:
+            lines.append(f"::: {path}\n")
+        else:
+            lines += runtime_section(name, getattr(pkg, name))
     if constants:
         lines += [
             "## Constants",
@@ -176,11 +226,12 @@ def main() -> None:
     pkgs = packages()
     entries = plan(pkgs)
     owner = home(entries)
+    static = static_paths()
     nav = ["- [Command line](cli.md)"]
     for pkg in pkgs:
         path = page_path(pkg)
         with mkdocs_gen_files.open(path, "w") as page:
-            page.write(render(pkg, entries[pkg.__name__], owner))
+            page.write(render(pkg, entries[pkg.__name__], owner, static))
         depth = pkg.__name__.count(".")
         nav.append(f"{'    ' * depth}- [{pkg.__name__}]({Path(path).name})")
     with mkdocs_gen_files.open("reference/SUMMARY.md", "w") as summary:
