@@ -67,6 +67,7 @@ def main(args: Args) -> dict:
         controller_options=options,
     )
     summary = summarize(frame)
+    summary = summary[summary["attack"] != "original"]  # the clean rows (ratio 1)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     frame.to_csv(out / "sweep.csv", index=False)

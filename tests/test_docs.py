@@ -44,12 +44,15 @@ def test_page_python_blocks_run(page, tmp_path, pjm_dir, monkeypatch):
         exec(compile(block, f"{page.relative_to(ROOT)}[block {index}]", "exec"), namespace)
 
 
-@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.relative_to(DOCS).as_posix())
+DOCTEST_PAGES = [p for p in PAGES if ">>> " in p.read_text(encoding="utf-8")]
+
+
+@pytest.mark.parametrize("page", DOCTEST_PAGES, ids=lambda p: p.relative_to(DOCS).as_posix())
 def test_page_doctests(page, tmp_path, pjm_dir, monkeypatch):
     text = page.read_text(encoding="utf-8")
     test = doctest.DocTestParser().get_doctest(text, {"__name__": "docs"}, page.name, None, 0)
-    if not test.examples or SKIP in text:
-        pytest.skip(f"{page.name} has no doctest examples")
+    if SKIP in text:
+        pytest.skip(f"{page.name} is marked {SKIP}")
     monkeypatch.setenv("BATTERY_ADV_DATA", os.fspath(pjm_dir))
     monkeypatch.chdir(tmp_path)
     runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
