@@ -49,6 +49,7 @@ warmup: install
 test: install
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	$(BIN)/lint-imports
 	@$(MAKE) --no-print-directory warmup
 	@$(MAKE) --no-print-directory docs
 	$(BIN)/python -m pytest
@@ -69,6 +70,7 @@ bench: install
 lint: install
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	$(BIN)/lint-imports
 
 format: install
 	$(BIN)/ruff check --fix .
