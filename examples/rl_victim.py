@@ -21,9 +21,8 @@ from battery_adv_env._validation import check_nonnegative_int, check_positive_in
 #: Parse-time checks of the numeric fields (argparse names the flag in its error).
 CHECKS = {"timesteps": flag_type(check_positive_int), "seed": flag_type(check_nonnegative_int)}
 
-
 #: Small arguments: the docs build and tests/test_examples.py run the script with them.
-QUICK = ["--timesteps", "256", "--out", "rl_victim"]
+QUICK = ["--timesteps", "256", "--deltas", "1", "--out", "rl_victim"]
 
 
 @dataclass
@@ -38,13 +37,18 @@ class Args:
     """report directory (the run goes to OUT/controller)"""
     model: str | None = None
     """an already trained controller .zip to load instead of training"""
+    deltas: tuple[float, ...] = (0.3, 1.0, 3.0)
+    """the per-window attack budgets of the table"""
 
 
 def parse(argv: list[str] | None = None) -> Args:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     for f in dataclasses.fields(Args):
-        kind = CHECKS.get(f.name, str)
-        parser.add_argument("--" + f.name.replace("_", "-"), type=kind, default=f.default)
+        flag = "--" + f.name.replace("_", "-")
+        if f.name == "deltas":
+            parser.add_argument(flag, type=float, nargs="+", default=f.default)
+        else:
+            parser.add_argument(flag, type=CHECKS.get(f.name, str), default=f.default)
     return Args(**vars(parser.parse_args(argv)))
 
 
@@ -55,7 +59,12 @@ def main(args: Args) -> dict:
     from agents.controller.transfer import controller_report
 
     report = controller_report(
-        args.out, model=args.model, timesteps=args.timesteps, algo=args.algo, seed=args.seed
+        args.out,
+        model=args.model,
+        timesteps=args.timesteps,
+        algo=args.algo,
+        seed=args.seed,
+        deltas=tuple(args.deltas),
     )
     print(report["markdown"])
     return report
