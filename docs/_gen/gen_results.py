@@ -72,12 +72,25 @@ def title(path: Path, text: str, results: Path = RESULTS) -> tuple[str, str]:
     return TITLES.get(rel, path.stem.replace("_", " ").capitalize()), text
 
 
+def own_figures(folder: Path) -> list[Path]:
+    """The PNG files of ``folder`` and of its sub-folders that hold no report of their own."""
+    found = []
+    for figure in sorted(folder.rglob("*.png")):
+        between = figure.parent.relative_to(folder).parents[:-1]  # the sub-folders crossed
+        crossed = [folder / figure.parent.relative_to(folder)] if figure.parent != folder else []
+        crossed += [folder / p for p in between]
+        if not any(any(d.glob("*.md")) for d in crossed):
+            found.append(figure)
+    return found
+
+
 def extras(path: Path, text: str, results: Path = RESULTS) -> str:
     """The figures of the report's folder that it does not show, and links to its data files."""
     folder = path.parent
-    figures = [
-        f for f in sorted(folder.rglob("*.png")) if f.relative_to(folder).as_posix() not in text
-    ]
+    # the folder's figures and data files go to its first report (report.md before bench.md)
+    if next(r for r in reports(results) if r.parent == folder) != path:
+        return ""
+    figures = [f for f in own_figures(folder) if f.relative_to(folder).as_posix() not in text]
     data = sorted(f for f in folder.iterdir() if f.suffix in DATA_SUFFIXES)
     lines = []
     if figures:
