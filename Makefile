@@ -1,6 +1,7 @@
 # battery-adv-env: two commands on a fresh machine.
 #   make demo   create .venv, install, run the paper reproduction
-#   make test   create .venv, install, lint + format check + type check + tests + doctests
+#   make test   create .venv, install, lint + format check + type check + docs build + tests + doctests
+#   make docs   build the documentation site into site/ (warnings are errors); open site/index.html
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV ?= .venv
@@ -11,8 +12,11 @@ export BATTERY_ADV_DATA ?= $(abspath $(CURDIR)/../shared/data/pjm)
 export OPENBLAS_NUM_THREADS ?= 1
 export MPLBACKEND ?= Agg
 export PIP_CONSTRAINT := $(abspath constraints.txt)
+# Silence the banners MkDocs' plugins print about a future MkDocs 2 (they are not build warnings).
+export NO_MKDOCS_2_WARNING ?= 1
+export DISABLE_MKDOCS_2_WARNING ?= true
 
-.PHONY: demo test bench readme warmup lint typecheck format clean install
+.PHONY: demo test docs serve bench readme warmup lint typecheck format clean install
 
 install: $(VENV)/.installed
 
@@ -23,17 +27,20 @@ $(VENV)/.installed: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet torch==2.13.0
-	$(BIN)/python -m pip install --quiet -e ".[rl,dask,dev,bench]"
+	$(BIN)/python -m pip install --quiet -e ".[rl,dask,dev,bench,docs]"
 	$(BIN)/python -c "from battery_adv_env.control.mpc.controller import warm_up; print(f'MPC kernels compiled ahead of time in {warm_up():.1f} s')"
 	touch $@
 
 demo: install
 	$(BIN)/battery-adv reproduce --out results
 
-# Regenerate the README's results section and the figures it shows (docs/results/).
+# Regenerate the README's results section and the figures it shows (docs/results/), and the
+# benchmark table of the docs (docs/guide/bench.md, copied to docs/results/bench.md). The other
+# generated sections: `battery-adv robustness --readme docs/robustness.md` and
+# `battery-adv bench --solvers --readme docs/guide/bench.md` (see docs/guide/cli.md).
 readme: install
 	$(BIN)/battery-adv reproduce --out docs/results --readme README.md
-	$(BIN)/battery-adv bench --readme README.md > docs/results/bench.md
+	$(BIN)/battery-adv bench --readme docs/guide/bench.md > docs/results/bench.md
 
 # The numba MPC kernels compile once (4 to 9 minutes on a fresh 2-core machine) and are cached on disk.
 warmup: install
@@ -45,7 +52,18 @@ test: install
 	$(BIN)/lint-imports
 	@$(MAKE) --no-print-directory typecheck
 	@$(MAKE) --no-print-directory warmup
+	@$(MAKE) --no-print-directory docs
 	$(BIN)/python -m pytest
+
+# The site (mkdocs.yml, sources in docs/): guides, the API reference generated from the packages'
+# __all__, the examples gallery (each script run with its QUICK arguments) and the results pages
+# generated from docs/results/. --strict: any warning (a broken link or reference) fails the build.
+docs: warmup
+	$(BIN)/mkdocs build --strict
+
+# Preview the site at http://127.0.0.1:8000 while editing.
+serve: install
+	$(BIN)/mkdocs serve
 
 bench: install
 	$(BIN)/battery-adv bench
@@ -64,4 +82,4 @@ format: install
 	$(BIN)/ruff format .
 
 clean:
-	rm -rf $(VENV) .pytest_cache .mypy_cache build *.egg-info
+	rm -rf $(VENV) .pytest_cache .mypy_cache build *.egg-info site .cache
