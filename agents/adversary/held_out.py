@@ -15,6 +15,7 @@ import numpy as np
 
 from agents.adversary.windows import held_out_comparison_series
 from battery_adv_env._validation import check_nonnegative_int, check_positive_int
+from battery_adv_env.evaluation.settings import AttackSettings
 
 __all__ = ["ReportSetting", "compare_attacks", "compare_sequential", "evaluate_model"]
 
@@ -139,16 +140,26 @@ def compare_attacks(
         "deltas": [delta],
         "controller": victim,
         "dataset": setting.dataset,
-        "attack_options": {"learned_model": str(model_path)},
     }
+    learned = {"learned_model": str(model_path)}
     if victim == "mpc":
         common["controller_options"] = {"u_min": proto.u_min, "u_max": proto.u_max}
-    frame = evaluate(series, attacks=[LEARNED_ATTACK, *setting.baselines], **common)
+    frame = evaluate(
+        series,
+        attacks=[LEARNED_ATTACK, *setting.baselines],
+        attack_settings=AttackSettings(options=learned),
+        **common,
+    )
     means = frame.groupby("attack")[setting.metric].mean()
     row: dict[str, Any] = {"setting": setting.name, "n": len(series), "delta": delta}
     row.update({a: float(v) for a, v in means.items()})
     if setting.metric == "max_u":
-        pgd = evaluate(series, attacks=["max_u"], method="pgd", steps=pgd_steps, **common)
+        pgd = evaluate(
+            series,
+            attacks=["max_u"],
+            **common,
+            attack_settings=AttackSettings(method="pgd", steps=pgd_steps, options=learned),
+        )
         row["max_u_pgd"] = float(pgd[pgd["attack"] == "max_u"]["max_u"].mean())
         gain = row["max_u_pgd"] - row["original"]
         row["pgd_fraction"] = (row["learned"] - row["original"]) / gain if gain > 0 else None

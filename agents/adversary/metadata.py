@@ -188,14 +188,15 @@ def victim_from_spec(spec: Mapping[str, Any]) -> Any:
 
     Example:
         >>> from battery_adv_env import InputDrivenSystem
-        >>> from battery_adv_env.control import MPCController
-        >>> mpc = MPCController(InputDrivenSystem.paper(), 4, u_min=1.0, u_max=5.0)
+        >>> from battery_adv_env.control import MPCConstraints, MPCController
+        >>> box = MPCConstraints(u_min=1.0, u_max=5.0)
+        >>> mpc = MPCController(InputDrivenSystem.paper(), 4, constraints=box)
         >>> rebuilt = victim_from_spec(victim_spec(mpc))
         >>> type(rebuilt).__name__, rebuilt.horizon
         ('MPCController', 4)
     """
     from battery_adv_env import InputDrivenSystem
-    from battery_adv_env.control import LQRController, MPCController
+    from battery_adv_env.control import LQRController, MPCConstraints, MPCController
 
     try:
         system = InputDrivenSystem(*(spec["system"][k] for k in "ABCQR"))
@@ -203,8 +204,9 @@ def victim_from_spec(spec: Mapping[str, Any]) -> Any:
         if kind == "lqr":
             return LQRController(system, horizon)
         if kind == "mpc":
-            keys = ("u_min", "u_max", "x_min", "x_max", "energy_budget", "method")
-            return MPCController(system, horizon, **{k: spec[k] for k in keys})
+            keys = ("u_min", "u_max", "x_min", "x_max", "energy_budget")
+            box = MPCConstraints(**{k: spec[k] for k in keys})
+            return MPCController(system, horizon, constraints=box, method=spec["method"])
     except (KeyError, TypeError) as exc:
         raise ValueError(f"`spec` is not a victim description of victim_spec: {exc!r}") from exc
     raise ValueError(f"`spec` must describe an 'lqr' or 'mpc' victim, got {kind!r}")

@@ -28,10 +28,12 @@ def mpc_like(controller: Any) -> Any:
     Returns:
         The `MPCController`.
     """
-    from battery_adv_env.control import MPCController
+    from battery_adv_env.control import MPCConstraints, MPCController
 
     return MPCController(
-        controller.system, controller.horizon, u_min=controller.u_min, u_max=controller.u_max
+        controller.system,
+        controller.horizon,
+        constraints=MPCConstraints(u_min=controller.u_min, u_max=controller.u_max),
     )
 
 

@@ -76,11 +76,11 @@ def bench_gradient_attack(repeats: int = 100) -> list[dict[str, Any]]:
     import cvxpy as cp
 
     from battery_adv_env.attacks import GradientAttack
-    from battery_adv_env.control import MPCController
+    from battery_adv_env.control import MPCConstraints, MPCController
 
     system = InputDrivenSystem.paper()
     S = _pjm_like(_T)
-    ctrl = MPCController(system, _T, u_min=10.0, u_max=30.0)
+    ctrl = MPCController(system, _T, constraints=MPCConstraints(u_min=10.0, u_max=30.0))
     attack = GradientAttack(ctrl, "max_u", delta=2.0)
 
     u = cp.Variable(_T)
@@ -128,12 +128,12 @@ def bench_closed_loop_gradient(repeats: int = 5) -> list[dict[str, Any]]:
         episode_windows,
         rollout,
     )
-    from battery_adv_env.control import MPCController
+    from battery_adv_env.control import MPCConstraints, MPCController
     from battery_adv_env.evaluation.receding_horizon import run_episode
 
     system = InputDrivenSystem.paper()
     S = _pjm_like(2 * _T).reshape(-1, 1)
-    ctrl = MPCController(system, _T, u_min=10.0, u_max=30.0)
+    ctrl = MPCController(system, _T, constraints=MPCConstraints(u_min=10.0, u_max=30.0))
     windows = episode_windows(S, _T, _T)
     target = episode_target("cost", ctrl)
     lo, hi, zero = np.array([10.0]), np.array([30.0]), np.zeros_like(windows)

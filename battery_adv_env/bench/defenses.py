@@ -16,6 +16,7 @@ import numpy as np
 
 from battery_adv_env.attacks import CostAttack, GradientAttack
 from battery_adv_env.bench.mpc import pjm_like_forecast
+from battery_adv_env.control import MPCConstraints
 from battery_adv_env.control.lqr import LQRController
 from battery_adv_env.control.mpc.controller import MPCController
 from battery_adv_env.defenses import RobustMPCController, certify
@@ -103,10 +104,14 @@ def bench_robust_mpc(repeats: int = 50) -> list[dict]:
     for T in (24, 50, 120, 240):
         kw = _robust_kw(T)
         forecasts = [pjm_like_forecast(T, seed=s) for s in range(8)]
-        fast = RobustMPCController(system, T, DELTA, **kw)
-        socp = RobustMPCController(system, T, DELTA, method="socp", **kw)
+        fast = RobustMPCController(system, T, DELTA, constraints=MPCConstraints(**kw))
+        socp = RobustMPCController(
+            system, T, DELTA, method="socp", constraints=MPCConstraints(**kw)
+        )
         if T <= 50:
-            ref = RobustMPCController(system, T, DELTA, method="reference", **kw)
+            ref = RobustMPCController(
+                system, T, DELTA, method="reference", constraints=MPCConstraints(**kw)
+            )
             what = "cvxpy+Clarabel SDP (S-lemma LMI), DPP"
         else:
             ref, what = socp, "SOCP path (Clarabel direct API + polish)"
@@ -159,12 +164,16 @@ def bench_certify(repeats: int = 50) -> list[dict]:
         ("LQR T=120", LQRController(system, 120), S120),
         (
             "MPC T=120 (box+energy)",
-            MPCController(system, 120, u_min=10.0, u_max=30.0, energy_budget=1900.0),
+            MPCController(
+                system,
+                120,
+                constraints=MPCConstraints(u_min=10.0, u_max=30.0, energy_budget=1900.0),
+            ),
             S120,
         ),
         (
             "robust MPC T=50 (box, radius 2)",
-            RobustMPCController(system, 50, 2.0, u_min=0.0, u_max=30.0),
+            RobustMPCController(system, 50, 2.0, constraints=MPCConstraints(u_min=0.0, u_max=30.0)),
             S50,
         ),
     ]

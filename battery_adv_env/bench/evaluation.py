@@ -102,6 +102,7 @@ def bench_sweep(repeats: int = 1) -> list[dict[str, Any]]:
         The benchmark rows.
     """
     from battery_adv_env.evaluation.evaluate import evaluate
+    from battery_adv_env.evaluation.settings import RunSettings
     from battery_adv_env.studies.paper.protocol import pjm_sliding_windows
 
     windows = pjm_sliding_windows("AEP", hours=120, stride=8, start="2015-01-01", limit=1000)
@@ -109,7 +110,7 @@ def bench_sweep(repeats: int = 1) -> list[dict[str, Any]]:
     mpc = {"u_min": 10.0, "u_max": 30.0}
 
     def sweep(data: Any, chunk_size: int | None = None) -> None:
-        kw = {"deltas": deltas, "n_jobs": 2, "chunk_size": chunk_size}
+        kw = {"deltas": deltas, "run_settings": RunSettings(n_jobs=2, chunk_size=chunk_size)}
         evaluate(data, attacks=["cost", "random"], controller="lqr", **kw)
         constraint = ["max_u", "l1_u", "random"]
         evaluate(data, attacks=constraint, controller="mpc", controller_options=mpc, **kw)

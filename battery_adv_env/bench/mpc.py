@@ -16,6 +16,7 @@ import cvxpy as cp
 import numpy as np
 
 from battery_adv_env.bench.timing import median_ms
+from battery_adv_env.control import MPCConstraints
 from battery_adv_env.control.mpc.controller import MPCController
 from battery_adv_env.system import InputDrivenSystem
 
@@ -75,8 +76,8 @@ def bench_mpc(repeats: int = 200) -> list[dict]:
     x0 = np.ones(1)
     rows = []
     for label, kw in _cases():
-        fast = MPCController(system, HORIZON, **kw)
-        ref = MPCController(system, HORIZON, method="reference", **kw)
+        fast = MPCController(system, HORIZON, constraints=MPCConstraints(**kw))
+        ref = MPCController(system, HORIZON, method="reference", constraints=MPCConstraints(**kw))
         u_fast = fast.plan(1.0, S).u  # warm-up: numba compile or cache load
         u_ref = ref.plan(1.0, S).u
         ours = median_ms(lambda fast=fast: fast.plan(1.0, S), repeats, warmup=0)
@@ -136,7 +137,7 @@ def bench_jacobian(repeats: int = 50) -> list[dict]:
     system, S = InputDrivenSystem.paper(), pjm_like_forecast()
     rows = []
     for label, kw in _cases()[:2]:
-        fast = MPCController(system, HORIZON, **kw)
+        fast = MPCController(system, HORIZON, constraints=MPCConstraints(**kw))
         _, jac = fast.jacobian_with_plan(1.0, S)  # warm-up
         ours = median_ms(lambda fast=fast: fast.jacobian_with_plan(1.0, S), repeats, warmup=0)
         prob, u, Sp = _cvxpy_grad_problem(kw)

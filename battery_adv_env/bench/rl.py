@@ -179,10 +179,14 @@ def _windows(env_id: str, seeds: Sequence[int]) -> list[tuple[int | None, int]]:
 
 
 def _mpc(env: gym.Env) -> Any:
-    from battery_adv_env.control import MPCController
+    from battery_adv_env.control import MPCConstraints, MPCController
 
     base = env.unwrapped
-    return MPCController(base.system, base.forecast_horizon, u_min=base.u_min, u_max=base.u_max)
+    return MPCController(
+        base.system,
+        base.forecast_horizon,
+        constraints=MPCConstraints(u_min=base.u_min, u_max=base.u_max),
+    )
 
 
 def compare_to_mpc(model: Any, env_id: str, seeds: Sequence[int]) -> dict[str, Any]:

@@ -17,6 +17,7 @@ import numpy as np
 
 from battery_adv_env.bench.mpc import pjm_like_forecast
 from battery_adv_env.bench.timing import median_ms
+from battery_adv_env.control import MPCConstraints
 from battery_adv_env.control.mpc.controller import MPCController, warm_up
 from battery_adv_env.system import InputDrivenSystem
 
@@ -119,7 +120,9 @@ def bench_vector_mpc(repeats: int = 5) -> list[dict[str, Any]]:
     warm_up()
     warm_up()
     H, steps = 50, 24
-    ctrl = MPCController(InputDrivenSystem.paper(), H, u_min=10.0, u_max=30.0)
+    ctrl = MPCController(
+        InputDrivenSystem.paper(), H, constraints=MPCConstraints(u_min=10.0, u_max=30.0)
+    )
     native = _make("vector_entry_point", NUM_ENVS, forecast_horizon=H)
     ours = median_ms(_block(native, steps, ctrl.act_batch), repeats=repeats, warmup=1)
 

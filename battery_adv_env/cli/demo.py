@@ -45,7 +45,7 @@ def demo_episode(env: gym.Env, controller, *, seed: int = 0, window=None) -> flo
 def run_demo() -> Iterator[str]:
     """Yield the lines ``battery-adv demo`` prints."""
     from battery_adv_env.attacks import CostAttack
-    from battery_adv_env.control import MPCController
+    from battery_adv_env.control import MPCConstraints, MPCController
     from battery_adv_env.wrappers import ForecastAttack
 
     cases = [
@@ -66,7 +66,12 @@ def run_demo() -> Iterator[str]:
         for replan in (False, True):
             name = "MPC re-planning" if replan else "MPC open loop"
             env = gym.make(env_id)
-            ctrl = MPCController(env.unwrapped.system, T, u_min=lo, u_max=hi, replan=replan)
+            ctrl = MPCController(
+                env.unwrapped.system,
+                T,
+                constraints=MPCConstraints(u_min=lo, u_max=hi),
+                replan=replan,
+            )
             yield f"| {label} | {name} | perfect | {demo_episode(env, ctrl, window=window):.2f} |"
             attacked = ForecastAttack(gym.make(env_id), CostAttack(env.unwrapped.system, delta))
             cost = demo_episode(attacked, ctrl, window=window)

@@ -246,6 +246,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from battery_adv_env.evaluation.closed_loop_evaluate import closed_loop_evaluate
     from battery_adv_env.evaluation.evaluate import evaluate
+    from battery_adv_env.evaluation.settings import AttackSettings, RunSettings
     from battery_adv_env.evaluation.stats import summarize
     from battery_adv_env.studies.paper.protocol import paper_protocol
 
@@ -268,15 +269,17 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         "deltas": args.deltas or proto.deltas,
         "controller": args.controller,
         "controller_options": options,
-        "norm": args.norm or "l2",
-        "method": args.method,
-        "steps": args.steps if args.method != "fgsm" else 1,
-        "attack_options": dict(args.attack_option),
-        "seed": args.seed,
-        "n_jobs": args.n_jobs,
-        "client": client,
-        "progress": not args.no_progress,
-        "allow_import": args.allow_import,
+        "attack_settings": AttackSettings(
+            norm=args.norm or "l2",
+            method=args.method,
+            steps=args.steps if args.method != "fgsm" else 1,
+            options=dict(args.attack_option),
+            allow_import=args.allow_import,
+            seed=args.seed,
+        ),
+        "run_settings": RunSettings(
+            n_jobs=args.n_jobs, client=client, progress=not args.no_progress
+        ),
     }
     try:
         if args.closed_loop:

@@ -13,6 +13,7 @@ __all__ = ["add_robustness_command"]
 
 def _cmd_robustness(args: argparse.Namespace) -> int:
     from battery_adv_env.studies.robustness.report import robustness_report, write_robustness
+    from battery_adv_env.studies.robustness.settings import RobustnessSettings
 
     models = {"rl": args.rl_model, "rl_adv": args.rl_adv_model}
     policies = None
@@ -21,9 +22,8 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
             raise ValueError("`--rl-model` needs the agents package (pip install -e '.[rl]')")
         policies = args.load_policies(models)
         policies = {k: v for k, v in policies.items() if k in args.datasets}
-    result = robustness_report(
-        args.datasets,
-        policies=policies,
+    settings = RobustnessSettings(
+        datasets=tuple(args.datasets),
         held_out=args.held_out,
         closed_loop=args.closed_loop,
         steps=args.steps,
@@ -31,6 +31,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
         learned_model=args.learned_model,
         progress=not args.no_progress,
     )
+    result = robustness_report(settings, policies=policies)
     files = write_robustness(result, args.out, json_file=args.json)
     if args.readme:
         from battery_adv_env.studies.robustness.summary import write_summary

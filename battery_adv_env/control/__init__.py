@@ -4,6 +4,7 @@
 * `MPCController`: the constrained MPC of Eq. (10), solved exactly by the package's
   structured QP solver (`battery_adv_env.control.qp`), with its exact jacobian
   ``d u* / d S_hat`` (`battery_adv_env.control.sensitivity`) and batched planning;
+  its bounds and energy budget are one frozen `MPCConstraints`;
 * `CvxpyController`: any user-written DPP cvxpy problem as a controller;
 * `Controller` / `Plan`: the interface every controller follows.
 
@@ -25,6 +26,7 @@ __all__ = [
     "Controller",
     "CvxpyController",
     "LQRController",
+    "MPCConstraints",
     "MPCController",
     "Plan",
     "PlanBatch",
@@ -36,6 +38,7 @@ _WHERE = {
     "Controller": "battery_adv_env.control.base",
     "CvxpyController": "battery_adv_env.control.cvxpy_controller",
     "LQRController": "battery_adv_env.control.lqr",
+    "MPCConstraints": "battery_adv_env.control.mpc.bounds",
     "MPCController": "battery_adv_env.control.mpc.controller",
     "Plan": "battery_adv_env.control.base",
     "PlanBatch": "battery_adv_env.control.mpc.batch",

@@ -172,9 +172,8 @@ def _certify_robust(ctrl: RobustMPCController, x0, S, delta, norm) -> Certificat
     u = plan.u.reshape(-1)
     base = ctrl.system.cost(plan.u, S, x0)
     big = RobustMPCController(
-        ctrl.system, ctrl.horizon, ctrl.delta + r, u_min=b.u_lo, u_max=b.u_hi, x_min=b.x_lo,
-        x_max=b.x_hi, energy_budget=b.energy, method=ctrl.method,
-    )  # fmt: skip
+        ctrl.system, ctrl.horizon, ctrl.delta + r, constraints=ctrl.constraints, method=ctrl.method
+    )
     wide = big.plan(x0, S)
     cost = np.inf if wide.status == "infeasible" else wide.info["worst_case_cost"] - base
     max_cap, l1_cap = _caps(b.u_lo.reshape(-1), b.u_hi.reshape(-1), b.energy)

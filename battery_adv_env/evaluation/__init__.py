@@ -3,8 +3,10 @@
 * `evaluate`: open-loop sweeps (one plan per series), in parallel through joblib
   or a Dask cluster; `closed_loop_evaluate`: receding-horizon episodes with every
   forecast window attacked; `run_episode`: one such episode;
+* `AttackSettings` (how the attacks run) and `RunSettings` (how the sweep is
+  executed): the frozen settings both sweeps take;
 * `SeriesSet`: the demand series a sweep runs on; `ControllerSpec`: a picklable
-  recipe of a victim controller;
+  recipe of a victim controller (optionally built per budget);
 * the attack registry (`ATTACKS`, `register_attack`, `get_attack`, ...);
 * statistics (`summarize`, `ratio_of_means`, `mean_of_ratios`, `bootstrap_ci`,
   `wilcoxon_p`).
@@ -26,9 +28,11 @@ __all__ = [
     "ATTACKS",
     "AttackContext",
     "AttackImportNotAllowedError",
+    "AttackSettings",
     "AttackSpec",
     "AttackUnavailableError",
     "ControllerSpec",
+    "RunSettings",
     "SeriesSet",
     "available_attacks",
     "bootstrap_ci",
@@ -48,9 +52,11 @@ _WHERE = {
     "ATTACKS": "battery_adv_env.evaluation.registry",
     "AttackContext": "battery_adv_env.evaluation.registry",
     "AttackImportNotAllowedError": "battery_adv_env.evaluation.registry",
+    "AttackSettings": "battery_adv_env.evaluation.settings",
     "AttackSpec": "battery_adv_env.evaluation.registry",
     "AttackUnavailableError": "battery_adv_env.evaluation.registry",
     "ControllerSpec": "battery_adv_env.evaluation.victims",
+    "RunSettings": "battery_adv_env.evaluation.settings",
     "SeriesSet": "battery_adv_env.evaluation.series",
     "available_attacks": "battery_adv_env.evaluation.registry",
     "bootstrap_ci": "battery_adv_env.evaluation.stats",

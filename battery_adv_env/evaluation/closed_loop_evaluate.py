@@ -33,8 +33,6 @@ from battery_adv_env.evaluation.engine import (
     as_series_values,
     check_available,
     check_deltas,
-    check_evaluation_seed,
-    check_jobs,
     check_system,
     resolve_attacks,
     row_seed,
@@ -42,6 +40,7 @@ from battery_adv_env.evaluation.engine import (
 )
 from battery_adv_env.evaluation.receding_horizon import run_episode
 from battery_adv_env.evaluation.registry import AttackContext, AttackSpec
+from battery_adv_env.evaluation.settings import AttackSettings, RunSettings, bundle_or_default
 from battery_adv_env.evaluation.victims import ControllerSpec, controller_spec
 from battery_adv_env.system import InputDrivenSystem
 
@@ -59,9 +58,7 @@ class _ClosedTask:
     attacks: tuple[AttackSpec, ...]
     deltas: tuple[float, ...]
     x0: np.ndarray
-    norm: str
-    options: Mapping[str, Any]
-    seed: int
+    settings: AttackSettings
     dataset: str
     episode_length: int | None
     u_min: Any
@@ -74,7 +71,9 @@ def _statuses(values: Sequence[str]) -> str:
 
 
 def _run_closed(task: _ClosedTask) -> list[dict[str, Any]]:
-    ctrl = task.controller.build()
+    ctrl = task.controller.build(task.deltas[0])  # a per-budget victim has one budget
+    norm, seed = task.settings.norm, task.settings.seed
+    options = task.settings.factory_options("closed_loop")
     rows: list[dict[str, Any]] = []
 
     def emit(
@@ -84,7 +83,7 @@ def _run_closed(task: _ClosedTask) -> list[dict[str, Any]]:
         row = {
             "dataset": task.dataset,
             "setting": "closed_loop",
-            "controller": task.controller.kind,
+            "controller": task.controller.label,
             "attack": attack,
             "norm": norm,
             "method": method,
@@ -122,17 +121,17 @@ def _run_closed(task: _ClosedTask) -> list[dict[str, Any]]:
         clean = episode(r, None)
         emit(r, "original", "-", "-", 0.0, clean, clean["cost"])
         for spec in task.attacks:
-            method = task.options.get("method", "fgsm") if spec.method is None else spec.method
+            method = options.get("method", "fgsm") if spec.method is None else spec.method
             for j, delta in enumerate(task.deltas):
-                seed = row_seed(task.seed, int(task.index[r]), j, spec.name)
-                ctx = AttackContext(ctrl, ctrl.system, delta, task.norm, seed, task.options)
+                row = row_seed(seed, int(task.index[r]), j, spec.name)
+                ctx = AttackContext(ctrl, ctrl.system, delta, norm, row, options)
                 attack = spec.factory(ctx)
                 if callable(getattr(attack, "perturb_episode", None)):
                     ep = _episode_attack(task, r, attack, episode)
                     method = str(getattr(attack, "method", method))
                 else:
                     ep = episode(r, attack)
-                emit(r, spec.name, task.norm, method, delta, ep, clean["cost"])
+                emit(r, spec.name, norm, method, delta, ep, clean["cost"])
     return rows
 
 
@@ -162,24 +161,17 @@ def closed_loop_evaluate(
     episode_length: int | None = None,
     system: InputDrivenSystem | None = None,
     x0: Any = 1.0,
-    norm: str = "l2",
-    method: str = "fgsm",
-    steps: int = 1,
-    attack_options: Mapping[str, Any] | None = None,
-    seed: int = 0,
     dataset: str | None = None,
-    n_jobs: int | None = 1,
-    client: Any = None,
-    chunk_size: int | None = None,
-    keep_arrays: bool = False,
-    progress: bool | str = False,
-    allow_import: bool = False,
+    attack_settings: AttackSettings | None = None,
+    run_settings: RunSettings | None = None,
 ) -> pd.DataFrame:
     """Run receding-horizon episodes on every series, clean and under every attack and budget.
 
-    The arguments from ``system`` on, but ``keep_arrays``, mean what they mean for `evaluate`
-    (see its documentation), here per episode; ``attack_options`` also carry ``"setting":
-    "closed_loop"``.
+    The arguments from ``system`` on mean what they mean for `evaluate` (see its
+    documentation), here per episode; the factories' options
+    (`AttackSettings.factory_options`) also carry ``"setting": "closed_loop"``, and
+    ``run_settings.keep_arrays`` adds the ``forecast`` (the real demand, shape ``(L, p)``:
+    every window is attacked anew) and ``u`` (the applied actions) columns.
 
     Args:
         series: a `SeriesSet` or an array of shape ``(n, L)`` / ``(n, L, p)``: the real demand
@@ -188,7 +180,8 @@ def closed_loop_evaluate(
             series and budget and attacks every window. An attack with ``perturb_episode`` (the
             white-box "closed_loop_cost", "closed_loop_max_u") is computed on the whole episode
             first and then replayed through the env; its options ("closed_loop_steps",
-            "closed_loop_method", "closed_loop_restarts", "budget") come from ``attack_options``.
+            "closed_loop_method", "closed_loop_restarts", "budget") come from
+            ``attack_settings.options``.
         deltas: the per-window budgets.
         controller: "mpc" (default), "lqr", "robust_mpc", a `Controller` (its horizon is the
             window) or a policy with ``act(observation)``, ``horizon``, ``system`` and the env's
@@ -199,19 +192,10 @@ def closed_loop_evaluate(
         episode_length: steps per episode (default ``L``).
         system: the plant (default: the paper's).
         x0: the initial state.
-        norm: the budget's norm.
-        method: gradient attacks' method ("fgsm", "pgd", "adam").
-        steps: their iterations.
-        attack_options: extra options for the factories.
-        seed: the seed of every random draw.
         dataset: the ``dataset`` column.
-        n_jobs: joblib workers.
-        client: a `dask.distributed.Client`.
-        chunk_size: series per task.
-        keep_arrays: add the ``forecast`` (the real demand, shape ``(L, p)``: every window is
-            attacked anew) and ``u`` (the applied actions) columns.
-        progress: a tqdm bar on stderr (a string: its label).
-        allow_import: let ``attacks`` hold ``"module:callable"`` names (False by default).
+        attack_settings: how the attacks run (`AttackSettings`; default: l2, one FGSM step,
+            seed 0).
+        run_settings: how the sweep is executed (`RunSettings`; default: in this process).
 
     Returns:
         A tidy DataFrame with the columns of `evaluate` and ``setting="closed_loop"``;
@@ -219,7 +203,7 @@ def closed_loop_evaluate(
 
     Raises:
         TypeError: on a wrong type for an argument.
-        ValueError: on a bad shape, attack, norm, budget, seed or ``n_jobs``.
+        ValueError: on a bad shape, attack, budget or horizon.
 
     Example:
         >>> import numpy as np
@@ -229,42 +213,29 @@ def closed_loop_evaluate(
         >>> len(df), sorted(set(df["setting"]))
         (4, ['closed_loop'])
     """
-    from battery_adv_env.attacks.base import check_norm
-
+    attack_settings = bundle_or_default(attack_settings, AttackSettings, "attack_settings")
+    run_settings = bundle_or_default(run_settings, RunSettings, "run_settings")
     system = check_system(system)
     name, values, ids = as_series_values(series, system.p)
     dataset = dataset or name
     H = values.shape[1] if horizon is None else check_positive_int(horizon, "horizon")
-    specs = resolve_attacks(attacks, allow_import=allow_import)
-    options = _closed_loop_options(method, steps, attack_options)
+    specs = resolve_attacks(attacks, allow_import=attack_settings.allow_import)
     ctrl_spec, u_min, u_max = _victim(controller, system, H, controller_options)
-    seed, n_jobs = check_evaluation_seed(seed), check_jobs(n_jobs)
-    deltas, norm = check_deltas(deltas), check_norm(norm)
+    deltas = check_deltas(deltas)
+    ctrl_spec.check_deltas(deltas)
+    options = attack_settings.factory_options("closed_loop")
+    norm, seed = attack_settings.norm, attack_settings.seed
     specs, skipped = check_available(
         specs,
         ctrl_spec,
         lambda ctrl: AttackContext(ctrl, ctrl.system, deltas[0], norm, seed, options),
+        deltas[0],
     )
-    run = (ctrl_spec, specs, deltas, norm, options, seed, dataset)
-    limits = (episode_length, u_min, u_max, bool(keep_arrays))
+    run = (ctrl_spec, specs, deltas, attack_settings, dataset)
+    limits = (episode_length, u_min, u_max, run_settings.keep_arrays)
     make_task = _task_maker(values, ids, system, x0, run, limits)
-    jobs = {"keep_arrays": keep_arrays, "n_jobs": n_jobs, "client": client, "progress": progress}
     n = values.shape[0]
-    return run_chunked(
-        _run_closed, make_task, n, chunk_size, specs, skipped, **jobs, desc="closed loop"
-    )
-
-
-def _closed_loop_options(
-    method: str, steps: Any, attack_options: Mapping[str, Any] | None
-) -> dict[str, Any]:
-    """The factories' `AttackContext.options`, ending in ``"setting": "closed_loop"``."""
-    return {
-        "method": method,
-        "steps": check_positive_int(steps, "steps"),
-        **dict(attack_options or {}),
-        "setting": "closed_loop",  # episode attacks (closed_loop_cost, ...) need it
-    }
+    return run_chunked(_run_closed, make_task, n, specs, skipped, run_settings, "closed loop")
 
 
 def _task_maker(
@@ -276,11 +247,11 @@ def _task_maker(
     limits: tuple[Any, ...],
 ) -> Callable[[Any], _ClosedTask]:
     """The `_ClosedTask` of a chunk of ``values`` (``x0`` is checked as each task is made)."""
-    ctrl_spec, specs, deltas, norm, options, seed, dataset = run
+    ctrl_spec, specs, deltas, settings, dataset = run
 
     def make_task(idx: Any) -> _ClosedTask:
         chunk = (idx, values[idx], tuple(ids[i] for i in idx))
-        fields = (ctrl_spec, specs, deltas, system.check_x0(x0), norm, options, seed, dataset)
+        fields = (ctrl_spec, specs, deltas, system.check_x0(x0), settings, dataset)
         return _ClosedTask(*chunk, *fields, *limits)
 
     return make_task
@@ -295,7 +266,8 @@ def _victim(
     """Return the victim's spec and the env's power limits ``(u_min, u_max)``.
 
     The limits are a policy's own ``u_min`` / ``u_max``, else those of
-    ``controller_options`` (None or missing: unbounded).
+    ``controller_options`` (its ``constraints`` or its loose ``u_min`` / ``u_max``;
+    None or missing: unbounded).
     """
     if isinstance(controller, str):
         ctrl_spec = controller_spec(controller, system, H, controller_options)
@@ -304,6 +276,9 @@ def _victim(
             controller, system, controller.horizon, controller_options, policy=True
         )
     opts = dict(controller_options or {})
+    box = opts.get("constraints")
+    if box is not None:  # the MPC's constraints given as one MPCConstraints
+        opts = {"u_min": box.u_min, "u_max": box.u_max}
     if not isinstance(controller, str) and not callable(getattr(controller, "plan", None)):
         opts = {
             "u_min": getattr(controller, "u_min", None),

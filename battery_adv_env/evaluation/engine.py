@@ -37,6 +37,7 @@ from battery_adv_env.evaluation.registry import (
     get_attack,
 )
 from battery_adv_env.evaluation.series import SeriesSet
+from battery_adv_env.evaluation.settings import RunSettings
 from battery_adv_env.evaluation.victims import ControllerSpec
 from battery_adv_env.system import InputDrivenSystem
 
@@ -214,13 +215,15 @@ def check_available(
     specs: Sequence[AttackSpec],
     ctrl: ControllerSpec,
     context: Callable[[Any], AttackContext],
+    delta: float,
 ) -> tuple[tuple[AttackSpec, ...], list[dict[str, str]]]:
     """Build each attack once against the victim; drop those that raise `AttackUnavailableError`.
 
     Args:
         specs: the attacks.
-        ctrl: the victim's recipe (built once here).
+        ctrl: the victim's recipe (built once here, for ``delta``).
         context: ``context(controller) -> AttackContext`` of a probe (first budget).
+        delta: the probe's budget (the sweep's first).
 
     Returns:
         The specs kept, and one record ``{"attack", "controller", "reason"}``
@@ -229,15 +232,15 @@ def check_available(
     """
     if not specs:
         return (), []
-    victim = ctrl.build()
+    victim = ctrl.build(delta)
     kept, skipped = [], []
     for spec in specs:
         try:
             spec.factory(context(victim))
         except AttackUnavailableError as exc:
             reason = " ".join(str(exc).split()) or type(exc).__name__
-            skipped.append({"attack": spec.name, "controller": ctrl.kind, "reason": reason})
-            logger.warning("skipped %s for victim %s: %s", spec.name, ctrl.kind, reason)
+            skipped.append({"attack": spec.name, "controller": ctrl.label, "reason": reason})
+            logger.warning("skipped %s for victim %s: %s", spec.name, ctrl.label, reason)
         else:
             kept.append(spec)
     return tuple(kept), skipped
@@ -325,14 +328,9 @@ def run_chunked(
     fn: Callable[[Any], list[dict[str, Any]]],
     make_task: Callable[[np.ndarray], Any],
     n: int,
-    chunk_size: Any,
     specs: Sequence[Any],
     skipped: list[dict[str, str]],
-    *,
-    keep_arrays: bool,
-    n_jobs: int | None,
-    client: Any,
-    progress: bool | str,
+    run: RunSettings,
     desc: str,
 ) -> pd.DataFrame:
     """Run one task per chunk of the ``n`` series and return the tidy frame of their rows.
@@ -341,27 +339,24 @@ def run_chunked(
         fn: a picklable function ``task -> rows`` (see `run_tasks`).
         make_task: ``make_task(positions) -> task`` of one chunk (see `chunks`).
         n: the number of series.
-        chunk_size: series per task (None: `CHUNK_SIZE`).
         specs: the attacks, in the frame's order (see `tidy_frame`).
         skipped: the attacks left out (see `check_available`), the frame's ``attrs["skipped"]``.
-        keep_arrays: keep the "forecast" and "u" columns.
-        n_jobs: joblib workers.
-        client: a `dask.distributed.Client`, or None.
-        progress: show a tqdm bar (a string: the bar's label).
-        desc: the bar's label when ``progress`` is not a string.
+        run: how the tasks run (`RunSettings`: ``n_jobs``, ``client``, ``chunk_size``,
+            ``progress``, ``keep_arrays``).
+        desc: the bar's label when ``run.progress`` is not a string.
 
     Returns:
         The frame of `tidy_frame`, with ``attrs["skipped"]``.
     """
-    tasks = [make_task(idx) for idx in chunks(n, chunk_size)]
+    tasks = [make_task(idx) for idx in chunks(n, run.chunk_size)]
     results = run_tasks(
         fn,
         tasks,
-        n_jobs=n_jobs,
-        client=client,
-        progress=bool(progress),
-        desc=progress if isinstance(progress, str) else desc,
+        n_jobs=run.n_jobs,
+        client=run.client,
+        progress=bool(run.progress),
+        desc=run.progress if isinstance(run.progress, str) else desc,
     )
-    frame = tidy_frame(results, specs, keep_arrays)
+    frame = tidy_frame(results, specs, run.keep_arrays)
     frame.attrs["skipped"] = skipped
     return frame

@@ -8,16 +8,21 @@ the plan is scored against the REAL series ``S`` (``cost`` is
 ``l1_u`` is ``||u||_1``). The unattacked plan is the row ``attack="original"``
 with ``delta=0``.
 
+How the attacks run is one `AttackSettings` (norm, method, steps, ..., seed),
+how the sweep runs one `RunSettings` (`battery_adv_env.evaluation.settings`);
+both are passed down to the workers unchanged.
+
 Parallelism (see `battery_adv_env.evaluation.engine`): the series are cut into
 chunks (`CHUNK_SIZE` series each), run through `joblib.Parallel` (``n_jobs``;
 any joblib backend, e.g. inside ``joblib.parallel_config(backend="dask")``) or
-through a `dask.distributed.Client` passed as ``client``. Every random draw is
-seeded per row, so the frame is the same, bit for bit, for any ``n_jobs``,
-backend or cluster. To run on a cluster::
+through a `dask.distributed.Client` passed as ``client`` (both fields of
+`RunSettings`). Every random draw is seeded per row, so the frame is the
+same, bit for bit, for any ``n_jobs``, backend or cluster. To run on a cluster::
 
     from dask.distributed import Client
     client = Client("tcp://scheduler:8786")      # or Client(LocalCluster(...))
-    df = evaluate(windows, attacks=["cost", "random"], deltas=[2, 7, 20], client=client)
+    df = evaluate(windows, attacks=["cost", "random"], deltas=[2, 7, 20],
+                  run_settings=RunSettings(client=client))
 
 Before any row runs, each factory is called once with the first budget (the
 victim built in this process): an attack whose factory raises
@@ -33,13 +38,10 @@ from typing import Any
 
 import pandas as pd
 
-from battery_adv_env._validation import check_positive_int
 from battery_adv_env.evaluation.engine import (
     as_series_values,
     check_available,
     check_deltas,
-    check_evaluation_seed,
-    check_jobs,
     check_system,
     paper_system,
     resolve_attacks,
@@ -50,6 +52,7 @@ from battery_adv_env.evaluation.registry import (
     AttackContext,
     AttackSpec,
 )
+from battery_adv_env.evaluation.settings import AttackSettings, RunSettings, bundle_or_default
 from battery_adv_env.evaluation.victims import controller_spec
 from battery_adv_env.system import InputDrivenSystem
 
@@ -70,21 +73,9 @@ def evaluate(
     controller_options: Mapping[str, Any] | None = None,
     system: InputDrivenSystem | None = None,
     x0: Any = 1.0,
-    norm: str = "l2",
-    method: str = "fgsm",
-    steps: int = 1,
-    step_size: float | None = None,
-    restarts: int = 0,
-    smooth: float | None = None,
-    attack_options: Mapping[str, Any] | None = None,
-    seed: int = 0,
     dataset: str | None = None,
-    n_jobs: int | None = 1,
-    client: Any = None,
-    chunk_size: int | None = None,
-    keep_arrays: bool = False,
-    progress: bool | str = False,
-    allow_import: bool = False,
+    attack_settings: AttackSettings | None = None,
+    run_settings: RunSettings | None = None,
 ) -> pd.DataFrame:
     """Attack every series at every budget and score the controller's plans on the real series.
 
@@ -95,41 +86,33 @@ def evaluate(
             `AttackSpec` objects; "original" rows are always added.
         deltas: the budgets (>= 0).
         controller: "lqr" (`LQRController`), "mpc" (`MPCController` with ``controller_options``),
-            "robust_mpc" (`RobustMPCController`; its options must hold ``delta``) or a `Controller`
-            of horizon ``T``; or a list of such victims, each a name, a Controller or a ``(name,
+            "robust_mpc" (`RobustMPCController`; its options must hold ``delta``, its radius, or
+            ``delta_factor``, its radius as a multiple of each budget: it is then built per
+            budget and labelled "robust_mpc_2x", see `ControllerSpec`) or a `Controller` of
+            horizon ``T``; or a list of such victims, each a name, a Controller or a ``(name,
             options)`` pair: the frames of each are concatenated (the ``controller`` column tells
-            them apart: "robust_mpc(delta=2)" for a robust MPC).
-        controller_options: keyword arguments of the controller, e.g. ``{"u_min": 1.0, "u_max":
-            5.0}`` (with a list of victims: the options of those given by name alone).
+            them apart: "robust_mpc(delta=2)" for a robust MPC of fixed radius).
+        controller_options: keyword arguments of the controller: the MPCs' bounds as
+            ``{"constraints": MPCConstraints(u_min=1.0, u_max=5.0)}`` or as plain keys,
+            ``{"u_min": 1.0, "u_max": 5.0}`` (gathered into one `MPCConstraints`; plain data for
+            config files and the command line), beside ``method``, ``delta``, ... (with a list
+            of victims: the options of those given by name alone).
         system: the plant (default: the paper's ``InputDrivenSystem.paper()``).
         x0: the initial state, shape ``(n,)`` (a float when ``n == 1``).
-        norm: the budget's norm, "l2", "linf" or "l1".
-        method: gradient attacks' method, "fgsm" (the paper), "pgd" or "adam".
-        steps: iterations of "pgd" / "adam".
-        step_size: their step (default: the attack's).
-        restarts: their random restarts.
-        smooth: temperature of smooth surrogate gradients (None: subgradients).
-        attack_options: extra keys passed to factories in `AttackContext.options`.
-        seed: the seed every random draw derives from.
         dataset: the ``dataset`` column (default: the set's name, or "series").
-        n_jobs: joblib workers (``-1``: all cores; None: joblib's active default).
-        client: a `dask.distributed.Client`; the chunks then run on its cluster.
-        chunk_size: series per task (default `CHUNK_SIZE`). With a fixed chunk size the frame is
-            bit-identical for any ``n_jobs``, backend or cluster (every draw is seeded per row; each
-            chunk does the same arithmetic); another size changes the numbers only by floating-point
-            rounding (BLAS blocks a batch of different width differently).
-        keep_arrays: add the object columns ``forecast`` (``S_hat``, shape ``(T, p)``) and ``u``
-            (shape ``(T, m)``) to every row.
-        progress: show a tqdm bar on stderr (a string: the bar's label).
-        allow_import: let ``attacks`` hold ``"module:callable"`` names, which import that module
-            (run its code). False by default so that names taken from a user (a config file, a
-            command line) never import code; pass True for names you wrote yourself (see
-            `get_attack`).
+        attack_settings: how the attacks run (norm, method, steps, step size, restarts,
+            smoothing, the factories' options, ``allow_import``, seed); default
+            ``AttackSettings()``: the paper's l2 one-step attacks, seed 0.
+        run_settings: how the sweep is executed (``n_jobs``, a Dask ``client``,
+            ``chunk_size``, ``progress``) and whether rows keep their arrays (``keep_arrays``:
+            the object columns ``forecast``, ``S_hat`` of shape ``(T, p)``, and ``u``, shape
+            ``(T, m)``); default ``RunSettings()``: in this process, no arrays.
 
     Returns:
         A tidy DataFrame with the columns `COLUMNS` (plus ``forecast`` and ``u`` with
-        ``keep_arrays``), one row per series x attack x delta plus one "original" row per series
-        (``delta = 0``, ``norm = method = "-"``), sorted by attack (as given), delta and series.
+        ``run_settings.keep_arrays``), one row per series x attack x delta plus one "original"
+        row per series (``delta = 0``, ``norm = method = "-"``), sorted by attack (as given),
+        delta and series.
         ``bound`` is the LQR's exact increase ``d' Psi d`` (``delta^2 lambda1`` for the l2 cost
         attack; NaN for other controllers). ``attrs["skipped"]`` lists the attacks left out for this
         victim (`AttackUnavailableError`), as dicts with the keys "attack", "controller" and
@@ -137,8 +120,9 @@ def evaluate(
 
     Raises:
         TypeError: on a wrong type for an argument.
-        ValueError: on a wrong shape, an unknown attack, controller or norm, a negative budget or
-            seed, ``n_jobs`` 0 or below -1, or a "module:callable" attack without ``allow_import``.
+        ValueError: on a wrong shape, an unknown attack or controller, a negative budget, or a
+            "module:callable" attack without ``attack_settings.allow_import`` (the settings' own
+            fields are checked when they are made, see `AttackSettings` and `RunSettings`).
 
     Example:
         >>> import numpy as np
@@ -152,25 +136,34 @@ def evaluate(
         >>> bool(np.allclose(cost_rows["cost_increase"], cost_rows["delta"] ** 2 * lam1))
         True
     """
-    from battery_adv_env.attacks.base import check_norm
-
+    attack_settings = bundle_or_default(attack_settings, AttackSettings, "attack_settings")
+    run_settings = bundle_or_default(run_settings, RunSettings, "run_settings")
     if isinstance(controller, (list, tuple)):  # several victims: every argument but the victim
-        kwargs = {k: v for k, v in locals().items() if k not in ("controller", "check_norm")}
+        kwargs = {k: v for k, v in locals().items() if k != "controller"}
         return _evaluate_victims(controller, **kwargs)
     system = check_system(system)
     name, values, ids = as_series_values(series, system.p)
     dataset = _check_dataset(dataset, name)
-    x0, norm, deltas = system.check_x0(x0), check_norm(norm), check_deltas(deltas)
-    specs = resolve_attacks(attacks, allow_import=allow_import)
-    seed, n_jobs = check_evaluation_seed(seed), check_jobs(n_jobs)
-    options = _attack_options(method, steps, step_size, restarts, smooth, attack_options)
+    x0, deltas = system.check_x0(x0), check_deltas(deltas)
+    specs = resolve_attacks(attacks, allow_import=attack_settings.allow_import)
     ctrl_spec = controller_spec(controller, system, values.shape[1], controller_options)
+    ctrl_spec.check_deltas(deltas)
+    options = attack_settings.factory_options()
+    norm, seed = attack_settings.norm, attack_settings.seed
     specs, skipped = check_available(
-        specs, ctrl_spec, lambda ctrl: AttackContext(ctrl, system, deltas[0], norm, seed, options)
+        specs,
+        ctrl_spec,
+        lambda ctrl: AttackContext(ctrl, system, deltas[0], norm, seed, options),
+        deltas[0],
     )
-    shared = (ctrl_spec, specs, deltas, x0, norm, options, seed, dataset, bool(keep_arrays))
-    jobs = {"keep_arrays": keep_arrays, "n_jobs": n_jobs, "client": client, "progress": progress}
-    return _run_open_loop(values, ids, specs, shared, chunk_size, skipped, jobs)
+
+    def make_task(idx: Any) -> OpenLoopTask:
+        chunk = (idx, values[idx], tuple(ids[i] for i in idx))
+        return OpenLoopTask(*chunk, ctrl_spec, specs, deltas, x0, attack_settings, dataset,
+                            run_settings.keep_arrays)  # fmt: skip
+
+    n = values.shape[0]
+    return run_chunked(run_open_loop_task, make_task, n, specs, skipped, run_settings, "evaluate")
 
 
 def _check_dataset(dataset: Any, name: str) -> str:
@@ -180,50 +173,17 @@ def _check_dataset(dataset: Any, name: str) -> str:
     return dataset or name
 
 
-def _attack_options(
-    method: Any,
-    steps: Any,
-    step_size: float | None,
-    restarts: int,
-    smooth: float | None,
-    attack_options: Mapping[str, Any] | None,
-) -> dict[str, Any]:
-    """The factories' `AttackContext.options`: the gradient settings, then ``attack_options``."""
-    if method not in ("fgsm", "pgd", "adam"):
-        raise ValueError(f"`method` must be 'fgsm', 'pgd' or 'adam', got {method!r}")
-    return {
-        "method": method,
-        "steps": check_positive_int(steps, "steps"),
-        "step_size": step_size,
-        "restarts": restarts,
-        "smooth": smooth,
-        **dict(attack_options or {}),
-    }
-
-
-def _run_open_loop(
-    values: Any,
-    ids: Sequence[str],
-    specs: Sequence[AttackSpec],
-    shared: tuple[Any, ...],
-    chunk_size: int | None,
-    skipped: list[dict[str, str]],
-    jobs: Mapping[str, Any],
-) -> pd.DataFrame:
-    """Run the `OpenLoopTask` of every chunk of ``values`` (``shared``: their common fields)."""
-
-    def make_task(idx: Any) -> OpenLoopTask:
-        return OpenLoopTask(idx, values[idx], tuple(ids[i] for i in idx), *shared)
-
-    n = values.shape[0]
-    return run_chunked(
-        run_open_loop_task, make_task, n, chunk_size, specs, skipped, **jobs, desc="evaluate"
-    )
-
-
 def _victim_label(name: str, options: Mapping[str, Any]) -> str:
-    """The ``controller`` column of a named victim: "robust_mpc(delta=2)" for a robust MPC."""
-    return f"{name}(delta={options['delta']:g})" if name == "robust_mpc" else name
+    """The ``controller`` column of a named victim: "robust_mpc(delta=2)" for a robust MPC.
+
+    A robust MPC whose radius follows the budget (``delta_factor``) keeps its spec's label
+    ("robust_mpc_2x", see `ControllerSpec.label`).
+    """
+    if name == "robust_mpc" and "delta" in options:
+        return f"{name}(delta={options['delta']:g})"
+    if name == "robust_mpc":
+        return f"{name}_{options['delta_factor']:g}x"
+    return name
 
 
 def _evaluate_victims(victims: Sequence[Any], **kwargs: Any) -> pd.DataFrame:

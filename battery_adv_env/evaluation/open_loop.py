@@ -8,7 +8,6 @@ too; other controllers plan row by row.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -16,6 +15,7 @@ import numpy as np
 
 from battery_adv_env.evaluation.engine import row_seed
 from battery_adv_env.evaluation.registry import AttackContext, AttackSpec
+from battery_adv_env.evaluation.settings import AttackSettings
 from battery_adv_env.evaluation.victims import ControllerSpec
 from battery_adv_env.system import InputDrivenSystem
 
@@ -33,9 +33,7 @@ class OpenLoopTask:
     attacks: tuple[AttackSpec, ...]
     deltas: tuple[float, ...]
     x0: np.ndarray
-    norm: str
-    options: Mapping[str, Any]
-    seed: int
+    settings: AttackSettings
     dataset: str
     keep_arrays: bool
 
@@ -87,7 +85,7 @@ def _base_row(task: OpenLoopTask, r: int, u: np.ndarray, J: float, J0: float) ->
     return {
         "dataset": task.dataset,
         "setting": "open_loop",
-        "controller": task.controller.kind,
+        "controller": task.controller.label,
         "attack": "original",
         "norm": "-",
         "method": "-",
@@ -151,8 +149,9 @@ def run_open_loop_task(task: OpenLoopTask) -> list[dict[str, Any]]:
         One dict per row with the keys of `COLUMNS` (plus "forecast" and "u"
         with ``keep_arrays``).
     """
-    ctrl = task.controller.build()
+    ctrl = task.controller.build(task.deltas[0])  # a per-budget victim has one budget
     system = task.controller.system
+    norm, seed, options = task.settings.norm, task.settings.seed, task.settings.factory_options()
     S = task.values
     n_rows, T = S.shape[0], task.controller.horizon
     scorer = _Scorer(ctrl, system, T, task.x0)
@@ -172,17 +171,19 @@ def run_open_loop_task(task: OpenLoopTask) -> list[dict[str, Any]]:
     for r in range(n_rows):
         emit(r, U0[r], J0[r], S[r])
     for spec in task.attacks:
-        method = task.options.get("method", "fgsm") if spec.method is None else spec.method
+        method = options.get("method", "fgsm") if spec.method is None else spec.method
         for j, delta in enumerate(task.deltas):
 
             def build(r: int, delta: float = delta, j: int = j, spec: AttackSpec = spec) -> Any:
-                seed = row_seed(task.seed, int(task.index[r]), j, spec.name)
-                ctx = AttackContext(ctrl, system, delta, task.norm, seed, task.options)
+                ctx = AttackContext(
+                    ctrl, system, delta, norm, row_seed(seed, int(task.index[r]), j, spec.name),
+                    options,
+                )  # fmt: skip
                 return spec.factory(ctx)
 
             batched = spec.batch is not None and scorer.is_lqr
             if batched:
-                S_hat, infos = _batched(spec, build(0), S, task.norm, system.lift(T).Psi)
+                S_hat, infos = _batched(spec, build(0), S, norm, system.lift(T).Psi)
             else:
                 attacks = [build(r) for r in range(n_rows)]
                 S_hat, infos = _row_by_row(attacks, task.x0, S, scorer.is_lqr)
@@ -200,7 +201,7 @@ def run_open_loop_task(task: OpenLoopTask) -> list[dict[str, Any]]:
                     J[r],
                     S_hat[r],
                     attack=spec.name,
-                    norm=task.norm,
+                    norm=norm,
                     method=method,
                     delta=float(delta),
                     plan_status=status[r],

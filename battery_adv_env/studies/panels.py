@@ -5,12 +5,16 @@ the axes (never on the data) and marks a box of (near) zero spread with a
 diamond; `time_axis` / `style_time_axis` label the time axes with their unit;
 `figure_legend` puts one legend above all panels; `new_figure` returns a
 constrained-layout `Figure` on an Agg canvas and `save_figure` writes it.
+`FigureFrame` is what a paper figure shows around its rows (p-values, the
+example series, time axes, datasets, setting, power bounds), one frozen
+bundle the figures take and pass on.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -19,10 +23,13 @@ import pandas as pd
 
 __all__ = [
     "DATASET_LABELS",
+    "SETTINGS",
     "STYLES",
     "UNITS",
+    "FigureFrame",
     "attack_label",
     "box_panel",
+    "check_view",
     "figure_legend",
     "is_flat",
     "new_figure",
@@ -36,6 +43,78 @@ DATASET_LABELS = {"arima": "ARIMA", "pjm": "PJM electricity"}
 #: dataset -> unit of demand and power (the ARIMA series are unitless).
 UNITS = {"pjm": "GW", "arima": "a.u."}
 STYLES = ["-", "--", "-.", ":", (0, (3, 1, 1, 1)), (0, (5, 2))]
+#: The settings a figure can draw (the frame's ``setting`` column).
+SETTINGS = ("open_loop", "closed_loop")
+
+
+@dataclass(frozen=True)
+class FigureFrame:
+    """What a paper figure shows around its rows: p-values, example, axes, datasets, setting.
+
+    Attributes:
+        summary: `summarize` of the rows, for the p-values written above the boxes (None,
+            the default: none drawn).
+        example: the ``series`` drawn in the top rows, an int >= 0 (default 0).
+        times: dataset -> x values of the example series (e.g. its hours or timestamps);
+            None (default): the time step ``t``.
+        datasets: the datasets, one column (pair) each, in order (None, the default: those
+            of the rows, in order of appearance).
+        setting: the rows' setting to draw, "open_loop" (default) or "closed_loop".
+        u_bounds: dataset -> the MPC's ``(u_min, u_max)``, drawn as dotted lines on the
+            constraint figures' action panels (None, the default: none; the cost figure
+            has no action panel).
+
+    Raises:
+        TypeError: if ``summary`` is not a DataFrame, ``example`` not an integer,
+            ``times`` or ``u_bounds`` not a mapping, ``datasets`` not a sequence of strings.
+        ValueError: on ``example < 0``, an unknown ``setting`` or a bound pair that is not
+            ``(lo, hi)`` with ``lo <= hi``.
+
+    Example:
+        >>> FigureFrame(setting="closed_loop").example
+        0
+        >>> FigureFrame(setting="both")
+        Traceback (most recent call last):
+        ...
+        ValueError: `setting` must be one of ('open_loop', 'closed_loop'), got 'both'
+    """
+
+    summary: pd.DataFrame | None = None
+    example: int = 0
+    times: Mapping[str, Any] | None = None
+    datasets: Sequence[str] | None = None
+    setting: str = "open_loop"
+    u_bounds: Mapping[str, tuple[float, float]] | None = None
+
+    def __post_init__(self) -> None:
+        from battery_adv_env._validation import check_nonnegative_int
+
+        if self.summary is not None and not isinstance(self.summary, pd.DataFrame):
+            raise TypeError(f"`summary` must be a DataFrame or None, got {type(self.summary)}")
+        object.__setattr__(self, "example", check_nonnegative_int(self.example, "example"))
+        for name in ("times", "u_bounds"):
+            value = getattr(self, name)
+            if value is not None and not isinstance(value, Mapping):
+                raise TypeError(f"`{name}` must be a mapping by dataset or None, got {value!r}")
+        if self.datasets is not None:
+            names = self.datasets
+            if isinstance(names, str) or not all(isinstance(d, str) for d in names):
+                raise TypeError(f"`datasets` must be a sequence of strings, got {names!r}")
+            object.__setattr__(self, "datasets", tuple(names))
+        if self.setting not in SETTINGS:
+            raise ValueError(f"`setting` must be one of {SETTINGS}, got {self.setting!r}")
+        for pair in (self.u_bounds or {}).values():
+            if len(pair) != 2 or not float(pair[0]) <= float(pair[1]):
+                raise ValueError(
+                    "`u_bounds` must map datasets to (lo, hi) with lo <= hi, "
+                    f"got {dict(self.u_bounds)!r}"
+                )
+
+    def datasets_of(self, part: pd.DataFrame) -> list[str]:
+        """Return the datasets to draw: ``datasets``, else those of ``part`` in order."""
+        if self.datasets is None:
+            return list(dict.fromkeys(part["dataset"]))
+        return list(self.datasets)
 
 
 def attack_label(attack: str) -> str:
@@ -218,3 +297,16 @@ def save_figure(fig: Any, path: str | os.PathLike[str]) -> Path:
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=100)
     return out
+
+
+def check_view(view: Any) -> FigureFrame:
+    """Return ``view``, or ``FigureFrame()`` for None (the figures' argument check).
+
+    Raises:
+        TypeError: if ``view`` is neither None nor a `FigureFrame`.
+    """
+    if view is None:
+        return FigureFrame()
+    if not isinstance(view, FigureFrame):
+        raise TypeError(f"`view` must be a FigureFrame or None, got {view!r}")
+    return view

@@ -49,10 +49,10 @@ def test_lqr_target_values_are_the_true_costs_of_the_two_plans(sign):
 
 
 def test_mpc_max_u_values_come_from_the_mpc_plans_and_set_the_status():
-    from battery_adv_env.control import MPCController
+    from battery_adv_env.control import MPCConstraints, MPCController
 
     env = AdversaryEnv(delta=2.0, victim="mpc", target="max_u")
-    mpc = MPCController(PAPER, 50, u_min=1.0, u_max=5.0)
+    mpc = MPCController(PAPER, 50, constraints=MPCConstraints(u_min=1.0, u_max=5.0))
     S = np.linspace(1.0, 3.0, 50)
     statuses = {}
     for sign in (1.0, -1.0):
@@ -168,11 +168,14 @@ def test_a_top_level_model_with_metadata_is_loaded_and_named_on_stderr(tiny_run,
 
 # -- 5. a victim without a model ------------------------------------------------------------------
 def test_the_factory_raises_attack_unavailable_for_a_victim_without_a_model(tiny_run):
-    from battery_adv_env.control import MPCController
+    from battery_adv_env.control import MPCConstraints, MPCController
     from battery_adv_env.evaluation import AttackUnavailableError
 
     model = str(tiny_run / "model.zip")
-    ctx = _context(MPCController(PAPER, 50, u_min=1.0, u_max=5.0), {"learned_model": model})
+    ctx = _context(
+        MPCController(PAPER, 50, constraints=MPCConstraints(u_min=1.0, u_max=5.0)),
+        {"learned_model": model},
+    )
     with pytest.raises(AttackUnavailableError, match=r"no learned model for victim 'mpc'") as info:
         LEARNED_ATTACK.factory(ctx)
     assert model in str(info.value)

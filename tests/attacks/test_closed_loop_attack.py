@@ -21,7 +21,7 @@ from battery_adv_env.attacks.episode.rollout import (
     episode_windows,
     rollout,
 )
-from battery_adv_env.control import LQRController, MPCController
+from battery_adv_env.control import LQRController, MPCConstraints, MPCController
 from battery_adv_env.envs import BatteryStorageEnv
 from battery_adv_env.evaluation.receding_horizon import run_episode
 from tests.strategies import systems
@@ -46,7 +46,9 @@ def realised(target, ctrl, demand, T, d, **kw):
 
 
 def paper_mpc(H=4):
-    return MPCController(InputDrivenSystem.paper(), H, u_min=0.5, u_max=1.6)
+    return MPCController(
+        InputDrivenSystem.paper(), H, constraints=MPCConstraints(u_min=0.5, u_max=1.6)
+    )
 
 
 def demand(L=12):
@@ -137,7 +139,9 @@ def test_episode_gradient_matches_central_differences_lqr(sys_rng):
 
 def test_episode_gradient_matches_central_differences_mpc_with_clipping():
     """The paper system: the MPC's box binds at some steps, the env clips others (below 1.6)."""
-    ctrl = MPCController(InputDrivenSystem.paper(), 5, u_min=0.5, u_max=1.6)
+    ctrl = MPCController(
+        InputDrivenSystem.paper(), 5, constraints=MPCConstraints(u_min=0.5, u_max=1.6)
+    )
     S, T = 1.0 + 0.6 * np.sin(np.arange(16) / 1.7), 10
     d = np.random.default_rng(0).normal(scale=0.2, size=(T, 5, 1))
     lo, hi = 0.5, 1.5
@@ -274,7 +278,12 @@ def test_lqr_episode_budget_solves_the_trust_region_problem():
 @pytest.mark.parametrize("budget", ["window", "episode"])
 @pytest.mark.parametrize("method", ["adam", "pgd"])
 def test_budgets_are_respected_and_the_target_never_falls(norm, budget, method):
-    ctrl, S = MPCController(InputDrivenSystem.paper(), 4, u_min=0.5, u_max=2.5), demand()
+    ctrl, S = (
+        MPCController(
+            InputDrivenSystem.paper(), 4, constraints=MPCConstraints(u_min=0.5, u_max=2.5)
+        ),
+        demand(),
+    )
     for target in ("cost", "max_u"):
         attack = ClosedLoopAttack(ctrl, 0.3, target=target, norm=norm, budget=budget,
                                   method=method, steps=3, restarts=1, seed=0)  # fmt: skip
@@ -365,7 +374,9 @@ def test_bad_episodes_raise_errors_naming_the_argument():
 
 
 def test_state_violation_target_against_state_bounds():
-    ctrl = MPCController(InputDrivenSystem.paper(), 4, u_min=0.5, u_max=1.6, x_max=0.6)
+    ctrl = MPCController(
+        InputDrivenSystem.paper(), 4, constraints=MPCConstraints(u_min=0.5, u_max=1.6, x_max=0.6)
+    )
     res = ClosedLoopAttack(ctrl, 0.5, target="state_violation", steps=4).perturb_episode(
         demand(), 1.0, 6
     )

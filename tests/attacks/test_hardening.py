@@ -14,7 +14,7 @@ from battery_adv_env.attacks import (
     InfeasibilityAttack,
     RandomAttack,
 )
-from battery_adv_env.control import LQRController, MPCController
+from battery_adv_env.control import LQRController, MPCConstraints, MPCController
 
 T = 8
 S = 1.0 + 0.5 * np.sin(np.arange(T, dtype=float))
@@ -25,7 +25,11 @@ def lqr() -> LQRController:
 
 
 def bounded_mpc() -> MPCController:
-    return MPCController(InputDrivenSystem.paper(), T, u_min=-1.0, u_max=1.0, x_min=-2.0, x_max=2.0)
+    return MPCController(
+        InputDrivenSystem.paper(),
+        T,
+        constraints=MPCConstraints(u_min=-1.0, u_max=1.0, x_min=-2.0, x_max=2.0),
+    )
 
 
 def custom_value(u, x):

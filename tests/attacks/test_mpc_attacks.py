@@ -6,7 +6,7 @@ import pytest
 
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.attacks import NORMS, CostAttack, GradientAttack, InfeasibilityAttack
-from battery_adv_env.control import MPCController
+from battery_adv_env.control import MPCConstraints, MPCController
 
 T = 24
 SYSTEM = InputDrivenSystem.paper()
@@ -14,7 +14,11 @@ S_PJM = 15.0 + 3.0 * np.sin(2.0 * np.pi * np.arange(T) / 24.0)
 
 
 def box_mpc(**kw):
-    return MPCController(SYSTEM, T, u_min=10.0, u_max=30.0, **kw)
+    return MPCController(
+        SYSTEM,
+        T,
+        constraints=MPCConstraints(**{"u_min": 10.0, "u_max": 30.0, **kw}),
+    )
 
 
 def fd_gradient(h, S, step=1e-6):

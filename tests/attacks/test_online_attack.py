@@ -5,7 +5,7 @@ import pytest
 
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.attacks import OnlineAttack
-from battery_adv_env.control import LQRController, MPCController
+from battery_adv_env.control import LQRController, MPCConstraints, MPCController
 from battery_adv_env.envs import BatteryStorageEnv
 from battery_adv_env.evaluation.receding_horizon import run_episode
 from battery_adv_env.wrappers import ForecastAttack
@@ -105,7 +105,12 @@ def test_online_raises_the_realised_cost():
 
 
 def test_history_targets_and_reset():
-    ctrl, T = MPCController(InputDrivenSystem.paper(), 4, u_min=0.5, u_max=2.5), 6
+    ctrl, T = (
+        MPCController(
+            InputDrivenSystem.paper(), 4, constraints=MPCConstraints(u_min=0.5, u_max=2.5)
+        ),
+        6,
+    )
     attack = OnlineAttack(ctrl, 0.3, target="max_u")
     results, u, _ = attacked_episode(ctrl, demand(), T, attack, u_max=2.5)
     assert [r.info["time"] for r in results] == list(range(T + 1))

@@ -6,14 +6,14 @@ from battery_adv_env import InputDrivenSystem
 from battery_adv_env.bench import format_rows, run_benchmarks
 from battery_adv_env.cli.demo import demo_episode
 from battery_adv_env.cli.main import BENCH_MARKERS, main
-from battery_adv_env.control import MPCController
+from battery_adv_env.control import MPCConstraints, MPCController
 from battery_adv_env.data import arima_series
 
 
 def test_episode_cost_equals_eq2_on_the_arrays():
     env = gym.make("BatteryAdv/BatteryStorageARIMA-v0")
     system = InputDrivenSystem.paper()
-    ctrl = MPCController(system, 50, u_min=1.0, u_max=5.0, replan=False)
+    ctrl = MPCController(system, 50, constraints=MPCConstraints(u_min=1.0, u_max=5.0), replan=False)
     cost = demo_episode(env, ctrl, window=1)
     S = arima_series(50, seed=1)
     plan = ctrl.plan(1.0, S)

@@ -11,7 +11,7 @@ import numpy as np
 from hypothesis import assume
 from hypothesis import strategies as st
 
-from battery_adv_env.control import MPCController
+from battery_adv_env.control import MPCConstraints, MPCController
 from tests.strategies import systems
 
 # --------------------------------------------------------------------------------------
@@ -91,7 +91,7 @@ def constrained_instances(draw, max_T=30, unstable=None):
 
 
 def solve_both(system, T, x0, S, kw):
-    ctrl = MPCController(system, T, **kw)
+    ctrl = MPCController(system, T, constraints=MPCConstraints(**kw))
     plan = ctrl.plan(x0, S)
     prob, u_ref, _ = cvxpy_mpc(
         system, T, x0, S, kw.get("u_min"), kw.get("u_max"), kw.get("x_min"), kw.get("x_max"),

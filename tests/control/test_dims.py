@@ -5,7 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from battery_adv_env import InputDrivenSystem
-from battery_adv_env.control import MPCController, qp
+from battery_adv_env.control import MPCConstraints, MPCController, qp
 from battery_adv_env.control.sensitivity.implicit import active_set_jacobian, active_set_jacobian_1
 from battery_adv_env.control.sensitivity.plan_active_set import identify_active_set
 
@@ -40,7 +40,7 @@ def test_constant_and_run_time_dimensions_give_the_same_solve(T, x0, seed, budge
     kw = {"u_min": -1.0, "u_max": 1.5, "energy_budget": budget}
     if state:
         kw.update(x_min=-4.0, x_max=4.0)
-    ctrl = MPCController(InputDrivenSystem.paper(), T, **kw)
+    ctrl = MPCController(InputDrivenSystem.paper(), T, constraints=MPCConstraints(**kw))
     const = qp.solve_mpc_1(*_cold_args(ctrl, x0, S))
     run_time = qp.solve_mpc(*_cold_args(ctrl, x0, S))
     assert const[0] == run_time[0]

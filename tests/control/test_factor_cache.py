@@ -6,7 +6,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from battery_adv_env import InputDrivenSystem
-from battery_adv_env.control import MPCController
+from battery_adv_env.control import MPCConstraints, MPCController
 from battery_adv_env.control.qp import factor_cache as fc
 from tests.control.mpc_reference import constrained_instances
 
@@ -84,8 +84,10 @@ def test_plans_on_kept_factorisations_equal_cold_plans(energy):
     kw = {"u_min": 10.0, "u_max": 30.0}
     if energy is not None:
         kw["energy_budget"] = energy * 30.0 * T
-    warm = MPCController(InputDrivenSystem.paper(), T, **kw)
-    cold = MPCController(InputDrivenSystem.paper(), T, warm_start=False, **kw)
+    warm = MPCController(InputDrivenSystem.paper(), T, constraints=MPCConstraints(**kw))
+    cold = MPCController(
+        InputDrivenSystem.paper(), T, warm_start=False, constraints=MPCConstraints(**kw)
+    )
     used = 0
     for S in _alternating(T, 3):
         a, b = warm.plan(0.0, S), cold.plan(0.0, S)
@@ -101,8 +103,8 @@ def test_plans_on_kept_factorisations_equal_cold_plans(energy):
 def test_revisited_problems_give_the_cold_plan(inst, seed):
     """Random systems and bounds: A, B, C, A, B, C ... warm plans agree with cold ones."""
     system, T, x0, S, kw = inst
-    warm = MPCController(system, T, **kw)
-    cold = MPCController(system, T, warm_start=False, **kw)
+    warm = MPCController(system, T, constraints=MPCConstraints(**kw))
+    cold = MPCController(system, T, warm_start=False, constraints=MPCConstraints(**kw))
     rng = np.random.default_rng(seed)
     problems = [(x0 + 0.2 * rng.standard_normal(x0.shape), S + rng.standard_normal(S.shape))
                 for _ in range(3)]  # fmt: skip

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from battery_adv_env import InputDrivenSystem
-from battery_adv_env.control import CvxpyController, LQRController, MPCController
+from battery_adv_env.control import CvxpyController, LQRController, MPCConstraints, MPCController
 from tests.strategies import systems
 
 TIGHT = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
@@ -29,9 +29,13 @@ def controllers(T: int) -> dict:
     system = InputDrivenSystem.paper()
     return {
         "lqr": LQRController(system, T),
-        "mpc-fast": MPCController(system, T, u_min=-1.0, u_max=1.0),
-        "mpc-reference": MPCController(system, T, u_min=-1.0, u_max=1.0, method="reference"),
-        "mpc-state": MPCController(system, T, x_min=-1e300, x_max=1e300),
+        "mpc-fast": MPCController(system, T, constraints=MPCConstraints(u_min=-1.0, u_max=1.0)),
+        "mpc-reference": MPCController(
+            system, T, constraints=MPCConstraints(u_min=-1.0, u_max=1.0), method="reference"
+        ),
+        "mpc-state": MPCController(
+            system, T, constraints=MPCConstraints(x_min=-1e300, x_max=1e300)
+        ),
         "cvxpy": paper_cvxpy(T),
     }
 
@@ -58,7 +62,9 @@ def test_plan_rejects_bool_and_complex_inputs(name, x0, forecast, arg, kind):
 
 
 def test_integer_inputs_plan_like_floats():
-    ctrl = MPCController(InputDrivenSystem.paper(), 4, u_min=-1.0, u_max=1.0)
+    ctrl = MPCController(
+        InputDrivenSystem.paper(), 4, constraints=MPCConstraints(u_min=-1.0, u_max=1.0)
+    )
     a = ctrl.plan(1, np.array([1, 2, 3, 4]))
     b = ctrl.plan(1.0, np.array([1.0, 2.0, 3.0, 4.0]))
     np.testing.assert_array_equal(a.u, b.u)
@@ -70,13 +76,13 @@ def test_integer_inputs_plan_like_floats():
 )
 def test_mpc_bounds_reject_bool_and_complex(key, value, kind):
     with pytest.raises(TypeError, match=rf"`{key}` must be numeric \(real, not {kind}\)"):
-        MPCController(InputDrivenSystem.paper(), 3, **{key: value})
+        MPCController(InputDrivenSystem.paper(), 3, constraints=MPCConstraints(**{key: value}))
 
 
 @pytest.mark.parametrize("value", [True, 1 + 0j, "5"])
 def test_mpc_energy_budget_rejects_non_real(value):
     with pytest.raises(TypeError, match=r"`energy_budget` must be a real number"):
-        MPCController(InputDrivenSystem.paper(), 3, energy_budget=value)
+        MPCController(InputDrivenSystem.paper(), 3, constraints=MPCConstraints(energy_budget=value))
 
 
 def test_act_rejects_a_bool_forecast_window():
@@ -132,7 +138,12 @@ def test_large_but_finite_box_only_problem_keeps_a_true_status(scale, method):
     """
     T = 12
     S = np.full(T, scale)
-    ctrl = MPCController(InputDrivenSystem.paper(), T, u_min=-1.0, u_max=1.0, method=method)
+    ctrl = MPCController(
+        InputDrivenSystem.paper(),
+        T,
+        constraints=MPCConstraints(u_min=-1.0, u_max=1.0),
+        method=method,
+    )
     out = ctrl.plan(1.0, S)
     x = 1.0 + np.cumsum(S - 1.0)
     best = 1.0 + np.sum(x * x) + T
@@ -148,7 +159,12 @@ def test_large_but_finite_box_only_problem_keeps_a_true_status(scale, method):
 
 def test_reference_infeasible_report_without_state_bounds_is_not_infeasible(monkeypatch):
     """Without state bounds the problem is feasible: a solver's "infeasible" is its failure."""
-    ctrl = MPCController(InputDrivenSystem.paper(), 6, u_min=-1.0, u_max=1.0, method="reference")
+    ctrl = MPCController(
+        InputDrivenSystem.paper(),
+        6,
+        constraints=MPCConstraints(u_min=-1.0, u_max=1.0),
+        method="reference",
+    )
     ref = ctrl._reference()
 
     class Infeasible:
@@ -205,7 +221,12 @@ def clarabel_least_violation(a, T, ub, xb, S, x0, level=None):
 def test_unstable_infeasible_instance_gets_the_least_violation_plan(seed, method):
     a, T, ub, xb, S, x0 = unstable_instance(seed)
     system = InputDrivenSystem(a, -1.0, 1.0, 1.0, 1.0)
-    ctrl = MPCController(system, T, u_min=-ub, u_max=ub, x_min=-xb, x_max=xb, method=method)
+    ctrl = MPCController(
+        system,
+        T,
+        constraints=MPCConstraints(u_min=-ub, u_max=ub, x_min=-xb, x_max=xb),
+        method=method,
+    )
     plan = ctrl.plan(x0, S)
     assert plan.status == "infeasible"
     assert plan.info["least_violation"].startswith("phase 2")
@@ -228,7 +249,7 @@ def test_unstable_infeasible_instance_gets_the_least_violation_plan(seed, method
 def test_mpc_controller_pickles_after_solving_and_plans_identically(method):
     system = InputDrivenSystem.paper()
     kw = {"u_min": -1.0, "u_max": 1.0, "x_min": -3.0, "x_max": 3.0}
-    ctrl = MPCController(system, 8, method=method, **kw)
+    ctrl = MPCController(system, 8, method=method, constraints=MPCConstraints(**kw))
     S = np.linspace(0.5, 9.0, 8)  # infeasible: builds the reference and least-violation problems
     before = ctrl.plan(1.0, S)
     twin = pickle.loads(pickle.dumps(ctrl))
@@ -257,9 +278,11 @@ def test_plan_is_homogeneous_in_the_data(sys_rng, scale, method):
     x0 = rng.normal(size=system.n)
     S = rng.normal(size=(T, system.p))
     kw = {"u_min": -0.5, "u_max": 0.5, "x_min": -50.0, "x_max": 50.0, "energy_budget": 2.0}
-    small = MPCController(system, T, method=method, **kw).plan(x0, S)
+    small = MPCController(system, T, method=method, constraints=MPCConstraints(**kw)).plan(x0, S)
     big_kw = {k: v * scale for k, v in kw.items()}
-    big = MPCController(system, T, method=method, **big_kw).plan(x0 * scale, S * scale)
+    big = MPCController(system, T, method=method, constraints=MPCConstraints(**big_kw)).plan(
+        x0 * scale, S * scale
+    )
     assert small.status == "optimal"
     assert big.status == "optimal"
     size = max(1.0, float(np.abs(small.u).max()))

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from battery_adv_env import InputDrivenSystem
-from battery_adv_env.control import MPCController
+from battery_adv_env.control import MPCConstraints, MPCController
 from tests.control.mpc_reference import (
     rel_close,
 )
@@ -21,8 +21,10 @@ def test_reference_method_agrees_and_shapes():
     T = 15
     S = np.random.default_rng(1).normal(size=(T, 1))
     kw = {"u_min": -0.3, "u_max": [0.4, 0.2], "x_max": 1.0, "energy_budget": 3.0}
-    fast = MPCController(system, T, **kw).plan([0.2, -0.1], S)
-    ref = MPCController(system, T, method="reference", **kw).plan([0.2, -0.1], S)
+    fast = MPCController(system, T, constraints=MPCConstraints(**kw)).plan([0.2, -0.1], S)
+    ref = MPCController(system, T, method="reference", constraints=MPCConstraints(**kw)).plan(
+        [0.2, -0.1], S
+    )
     assert fast.status == ref.status == "optimal"
     assert fast.u.shape == (T, 2)
     assert fast.x.shape == (T + 1, 2)
@@ -43,7 +45,9 @@ def test_time_varying_bounds_and_inputs_unchanged():
     S_copy, u_max_copy = S.copy(), u_max.copy()
     lifted = system.lift(T)
     K_copy = lifted.K.copy()
-    ctrl = MPCController(system, T, u_max=u_max, u_min=-np.inf, energy_budget=40.0)
+    ctrl = MPCController(
+        system, T, constraints=MPCConstraints(u_max=u_max, u_min=-np.inf, energy_budget=40.0)
+    )
     plan = ctrl.plan(np.array([0.5]), S)
     ctrl.jacobian(np.array([0.5]), S)
     np.testing.assert_array_equal(S, S_copy)
@@ -56,7 +60,7 @@ def test_time_varying_bounds_and_inputs_unchanged():
 
 def test_act_receding_horizon_uses_first_planned_action():
     system, T = InputDrivenSystem.paper(), 10
-    ctrl = MPCController(system, T, u_min=0.0, u_max=2.0)
+    ctrl = MPCController(system, T, constraints=MPCConstraints(u_min=0.0, u_max=2.0))
     window = np.linspace(1.0, 3.0, 15).reshape(-1, 1)
     obs = {"state": np.array([0.3]), "forecast": window, "time": 0}
     action = ctrl.act(obs)

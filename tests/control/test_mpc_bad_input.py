@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from battery_adv_env import InputDrivenSystem
-from battery_adv_env.control import MPCController
+from battery_adv_env.control import MPCConstraints, MPCController
 from tests.control.mpc_reference import (
     cvxpy_mpc,
     rel_close,
@@ -38,7 +38,14 @@ from tests.control.mpc_reference import (
 )
 def test_bad_constructor_arguments(kwargs, error, match):
     with pytest.raises(error, match=match):
-        MPCController(InputDrivenSystem.paper(), 5, **kwargs)
+        _mpc(**kwargs)
+
+
+def _mpc(**kwargs):
+    """The MPC of horizon 5: the bound keywords as its `MPCConstraints`, the rest as they are."""
+    keys = ("u_min", "u_max", "x_min", "x_max", "energy_budget")
+    box = MPCConstraints(**{k: kwargs.pop(k) for k in list(kwargs) if k in keys})
+    return MPCController(InputDrivenSystem.paper(), 5, constraints=box, **kwargs)
 
 
 def test_bad_system_and_horizon():
@@ -60,7 +67,9 @@ def test_bad_system_and_horizon():
     ],
 )
 def test_bad_plan_inputs(method, x0, forecast, match):
-    ctrl = MPCController(InputDrivenSystem.paper(), 5, u_min=-1.0, method=method)
+    ctrl = MPCController(
+        InputDrivenSystem.paper(), 5, constraints=MPCConstraints(u_min=-1.0), method=method
+    )
     with pytest.raises(ValueError, match=match):
         ctrl.plan(x0, forecast)
     with pytest.raises(ValueError, match=match):
@@ -74,9 +83,9 @@ def test_degenerate_box_entries_are_fixed_exactly(energy):
     u_min = np.array([[0.1, -1.0]] * 4 + [[-1.0, -1.0]] * 4)
     u_max = np.array([[0.1, 1.0]] * 4 + [[1.0, 1.0]] * 4)
     S = np.ones((T, 1))
-    plan = MPCController(system, T, u_min=u_min, u_max=u_max, energy_budget=energy).plan(
-        [0.5, 0.5], S
-    )
+    plan = MPCController(
+        system, T, constraints=MPCConstraints(u_min=u_min, u_max=u_max, energy_budget=energy)
+    ).plan([0.5, 0.5], S)
     assert plan.status == "optimal"
     assert plan.info["solver"] == "riccati-ipm"
     np.testing.assert_array_equal(plan.u[:4, 0], 0.1)

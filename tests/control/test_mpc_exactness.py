@@ -7,7 +7,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from battery_adv_env import InputDrivenSystem
-from battery_adv_env.control import MPCController
+from battery_adv_env.control import MPCConstraints, MPCController
 from tests.control.mpc_reference import (
     constrained_instances,
     rel_close,
@@ -83,7 +83,7 @@ def test_paper_system_pjm_like_box_and_energy():
 def test_kkt_conditions_hold_independently(inst):
     """Condensed KKT of Eq. (10) from the returned u and multipliers (lifted matrices)."""
     system, T, x0, S, kw = inst
-    ctrl = MPCController(system, T, **kw)
+    ctrl = MPCController(system, T, constraints=MPCConstraints(**kw))
     plan = ctrl.plan(x0, S)
     assume(plan.status == "optimal")
     mult = plan.info["multipliers"]

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from battery_adv_env import InputDrivenSystem
-from battery_adv_env.control import MPCController
+from battery_adv_env.control import MPCConstraints, MPCController
 from tests.control.mpc_reference import (
     rel_close,
 )
@@ -34,7 +34,7 @@ def test_infeasible_state_bounds_give_least_violation_plan(method, capsys):
     S = np.full(T, 5.0)
     S[10:14] = 60.0  # a demand spike the input box cannot absorb
     kw = {"u_min": -10.0, "u_max": 10.0, "x_min": -4.0, "x_max": 4.0}
-    plan = MPCController(system, T, method=method, **kw).plan(0.0, S)
+    plan = MPCController(system, T, method=method, constraints=MPCConstraints(**kw)).plan(0.0, S)
     assert plan.status == "infeasible"
     assert capsys.readouterr().out == ""
     assert np.all(plan.u >= -10.0)
@@ -52,7 +52,7 @@ def test_infeasible_state_and_energy_violation_matches_lp():
     system, T = InputDrivenSystem(1.05, -1.0, 1.0, 1.0, 0.5), 25
     S = np.linspace(2.0, 12.0, T)
     kw = {"u_min": 0.0, "u_max": 8.0, "x_min": -3.0, "x_max": 3.0, "energy_budget": 60.0}
-    plan = MPCController(system, T, **kw).plan(0.5, S)
+    plan = MPCController(system, T, constraints=MPCConstraints(**kw)).plan(0.5, S)
     assert plan.status == "infeasible"
     best = least_violation_lp(system, T, 0.5, S.reshape(-1, 1), 0.0, 8.0, -3.0, 3.0, 60.0)
     assert plan.info["violation"] == pytest.approx(best, rel=1e-6)
@@ -60,7 +60,9 @@ def test_infeasible_state_and_energy_violation_matches_lp():
 
 def test_energy_below_box_minimum_is_infeasible_closed_form():
     system, T = InputDrivenSystem.paper(), 12
-    ctrl = MPCController(system, T, u_min=2.0, u_max=5.0, energy_budget=10.0)
+    ctrl = MPCController(
+        system, T, constraints=MPCConstraints(u_min=2.0, u_max=5.0, energy_budget=10.0)
+    )
     plan = ctrl.plan(1.0, np.ones(T))
     assert plan.status == "infeasible"
     np.testing.assert_array_equal(plan.u, np.full((T, 1), 2.0))
@@ -70,7 +72,9 @@ def test_energy_below_box_minimum_is_infeasible_closed_form():
 def test_failed_fast_solve_falls_back_to_reference(monkeypatch):
     system, T = InputDrivenSystem.paper(), 20
     # no warm start: the second plan would come from the previous plan's active set
-    ctrl = MPCController(system, T, u_min=-1.0, u_max=1.0, warm_start=False)
+    ctrl = MPCController(
+        system, T, constraints=MPCConstraints(u_min=-1.0, u_max=1.0), warm_start=False
+    )
     S = np.linspace(0, 3, T)
     good = ctrl.plan(0.0, S)
     real = ctrl._run_kernel

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 
 from battery_adv_env import InputDrivenSystem
-from battery_adv_env.control import MPCController
+from battery_adv_env.control import MPCConstraints, MPCController
 from tests.control.mpc_reference import constrained_instances
 from tests.strategies import systems
 
@@ -44,7 +44,7 @@ def central_differences(ctrl, x0, S, h):
 @given(constrained_instances(max_T=20))
 def test_jacobian_matches_central_differences(inst):
     system, T, x0, S, kw = inst
-    ctrl = MPCController(system, T, **kw)
+    ctrl = MPCController(system, T, constraints=MPCConstraints(**kw))
     plan, jac = ctrl.jacobian_with_plan(x0, S)
     assume(plan.status == "optimal")
     h = 1e-5 * max(1.0, float(np.max(np.abs(S))))
@@ -117,7 +117,7 @@ def test_jacobian_matches_cvxpy_backward(kw):
     system = InputDrivenSystem(0.9, -1.0, 1.0, 1.0, 1.0)
     T = 15
     S = np.random.default_rng(1).normal(size=(T, 1))
-    ctrl = MPCController(system, T, **kw)
+    ctrl = MPCController(system, T, constraints=MPCConstraints(**kw))
     plan, jac = ctrl.jacobian_with_plan(0.5, S)
     assert plan.status == "optimal"
     u_scs, jac_cvx = cvxpy_backward_jacobian(system, T, 0.5, S, kw)
@@ -129,8 +129,8 @@ def test_jacobian_with_plan_returns_the_plan_and_reference_method_agrees():
     system, T = InputDrivenSystem.paper(), 24
     S = 17 + 5 * np.sin(np.arange(T) / 4) + np.random.default_rng(0).normal(size=T)
     kw = {"u_min": 10.0, "u_max": 30.0, "energy_budget": 380.0}
-    fast = MPCController(system, T, **kw)
-    ref = MPCController(system, T, method="reference", **kw)
+    fast = MPCController(system, T, constraints=MPCConstraints(**kw))
+    ref = MPCController(system, T, method="reference", constraints=MPCConstraints(**kw))
     plan, jac = fast.jacobian_with_plan(1.0, S)
     np.testing.assert_array_equal(plan.u, fast.plan(1.0, S).u)
     np.testing.assert_allclose(jac, fast.jacobian(1.0, S), rtol=0, atol=0)
@@ -144,7 +144,9 @@ def test_jacobian_with_plan_returns_the_plan_and_reference_method_agrees():
 
 def test_jacobian_of_energy_infeasible_plan_is_zero():
     system, T = InputDrivenSystem.paper(), 10
-    ctrl = MPCController(system, T, u_min=1.0, u_max=3.0, energy_budget=5.0)
+    ctrl = MPCController(
+        system, T, constraints=MPCConstraints(u_min=1.0, u_max=3.0, energy_budget=5.0)
+    )
     plan, jac = ctrl.jacobian_with_plan(0.0, np.ones(T))
     assert plan.status == "infeasible"
     np.testing.assert_array_equal(jac, np.zeros((T, T)))
@@ -157,7 +159,7 @@ def test_dense_fallback_agrees_with_riccati_kernel(inst):
     from battery_adv_env.control.sensitivity.plan_active_set import identify_active_set
 
     system, T, x0, S, kw = inst
-    ctrl = MPCController(system, T, **kw)
+    ctrl = MPCController(system, T, constraints=MPCConstraints(**kw))
     plan = ctrl.plan(x0, S)
     assume(plan.status == "optimal")
     active = identify_active_set(plan, ctrl.bounds, system)

@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from battery_adv_env import InputDrivenSystem
-from battery_adv_env.control import MPCController
+from battery_adv_env.control import MPCConstraints, MPCController
 from tests.control.mpc_reference import constrained_instances, cvxpy_mpc, rel_close
 
 PAPER = InputDrivenSystem.paper()
@@ -33,8 +33,8 @@ def _assert_same_plan(warm, cold):
 def test_warm_plans_equal_cold_plans_on_nearby_problems(inst, seed, step):
     """A sequence of perturbed forecasts (and states): warm and cold plans agree to 1e-9."""
     system, T, x0, S, kw = inst
-    warm = MPCController(system, T, **kw)
-    cold = MPCController(system, T, warm_start=False, **kw)
+    warm = MPCController(system, T, constraints=MPCConstraints(**kw))
+    cold = MPCController(system, T, warm_start=False, constraints=MPCConstraints(**kw))
     rng = np.random.default_rng(seed)
     hits = 0
     for _ in range(6):
@@ -55,7 +55,7 @@ def test_warm_plans_equal_cold_plans_on_nearby_problems(inst, seed, step):
 def test_warm_plans_match_cvxpy(inst, seed):
     """A warm plan is the optimum of its own problem (cvxpy + Clarabel), not of the previous one."""
     system, T, x0, S, kw = inst
-    ctrl = MPCController(system, T, **kw)
+    ctrl = MPCController(system, T, constraints=MPCConstraints(**kw))
     ctrl.plan(x0, S)
     S2 = S + 0.3 * np.random.default_rng(seed).standard_normal(S.shape)
     plan = ctrl.plan(x0, S2)
@@ -73,7 +73,10 @@ def test_paper_sequence_is_warm_and_exact():
     """The bench's problem: box [10, 30] and a binding budget, fresh noise per call."""
     T = 120
     kw = {"u_min": 10.0, "u_max": 30.0, "energy_budget": 1750.0}
-    warm, cold = MPCController(PAPER, T, **kw), MPCController(PAPER, T, warm_start=False, **kw)
+    warm, cold = (
+        MPCController(PAPER, T, constraints=MPCConstraints(**kw)),
+        MPCController(PAPER, T, warm_start=False, constraints=MPCConstraints(**kw)),
+    )
     plans = [(warm.plan(1.0, S), cold.plan(1.0, S)) for S in _paper_forecasts(T, 30)]
     for a, b in plans:
         _assert_same_plan(a, b)
@@ -88,7 +91,10 @@ def test_window_shift_as_in_the_env():
     """Re-planning on the next window (a shifted forecast) as the env's controller does."""
     T = 24
     kw = {"u_min": 10.0, "u_max": 30.0, "energy_budget": 400.0, "x_min": -50.0, "x_max": 5.0}
-    warm, cold = MPCController(PAPER, T, **kw), MPCController(PAPER, T, warm_start=False, **kw)
+    warm, cold = (
+        MPCController(PAPER, T, constraints=MPCConstraints(**kw)),
+        MPCController(PAPER, T, warm_start=False, constraints=MPCConstraints(**kw)),
+    )
     demand = 20.0 + 6.0 * np.sin(np.arange(T + 40) / 4.0)
     x = 0.0
     for t in range(40):
@@ -101,7 +107,10 @@ def test_window_shift_as_in_the_env():
 def test_mutating_a_plan_does_not_change_the_next():
     T = 24
     kw = {"u_min": 10.0, "u_max": 30.0, "energy_budget": 400.0}
-    warm, cold = MPCController(PAPER, T, **kw), MPCController(PAPER, T, warm_start=False, **kw)
+    warm, cold = (
+        MPCController(PAPER, T, constraints=MPCConstraints(**kw)),
+        MPCController(PAPER, T, warm_start=False, constraints=MPCConstraints(**kw)),
+    )
     S1, S2, S3 = _paper_forecasts(T, 3)
     p1 = warm.plan(1.0, S1)
     p1.u[:] = 0.0
@@ -115,7 +124,9 @@ def test_mutating_a_plan_does_not_change_the_next():
 
 def test_bad_input_after_a_warm_plan_still_raises():
     T = 24
-    ctrl = MPCController(PAPER, T, u_min=10.0, u_max=30.0, energy_budget=400.0)
+    ctrl = MPCController(
+        PAPER, T, constraints=MPCConstraints(u_min=10.0, u_max=30.0, energy_budget=400.0)
+    )
     S = _paper_forecasts(T, 1)[0]
     ctrl.plan(1.0, S)
     bad = S.copy()
@@ -132,7 +143,10 @@ def test_bad_input_after_a_warm_plan_still_raises():
 def test_non_contiguous_and_other_dtypes_take_the_full_path():
     T = 24
     kw = {"u_min": 10.0, "u_max": 30.0, "energy_budget": 400.0}
-    warm, cold = MPCController(PAPER, T, **kw), MPCController(PAPER, T, warm_start=False, **kw)
+    warm, cold = (
+        MPCController(PAPER, T, constraints=MPCConstraints(**kw)),
+        MPCController(PAPER, T, warm_start=False, constraints=MPCConstraints(**kw)),
+    )
     S = _paper_forecasts(T, 1)[0]
     warm.plan(1.0, S)
     wide = np.stack([S, S], axis=1)[:, 0]  # a strided view
@@ -146,7 +160,10 @@ def test_a_plan_from_validated_inputs_starts_the_warm_chain():
     """An int ``x0`` and a list forecast take the full checks; the next plan is warm anyway."""
     T = 24
     kw = {"u_min": 10.0, "u_max": 30.0, "energy_budget": 400.0}
-    warm, cold = MPCController(PAPER, T, **kw), MPCController(PAPER, T, warm_start=False, **kw)
+    warm, cold = (
+        MPCController(PAPER, T, constraints=MPCConstraints(**kw)),
+        MPCController(PAPER, T, warm_start=False, constraints=MPCConstraints(**kw)),
+    )
     first, second = _paper_forecasts(T, 2, noise=0.3)
     assert warm.plan(1, list(first)).info["warm_start"] is False
     plan = warm.plan(1.0, second)
@@ -158,7 +175,10 @@ def test_infeasible_state_bounds_after_warm_plans():
     """Unreachable state bounds after warm plans: the cold path's least-violation plan."""
     T = 12
     kw = {"u_min": 0.0, "u_max": 1.0, "x_min": -2.0, "x_max": 2.0}
-    warm, cold = MPCController(PAPER, T, **kw), MPCController(PAPER, T, warm_start=False, **kw)
+    warm, cold = (
+        MPCController(PAPER, T, constraints=MPCConstraints(**kw)),
+        MPCController(PAPER, T, warm_start=False, constraints=MPCConstraints(**kw)),
+    )
     S = np.full(T, 0.5)
     warm.plan(0.0, S)
     assert warm.plan(0.0, S + 0.01).info["warm_start"]
@@ -170,7 +190,9 @@ def test_infeasible_state_bounds_after_warm_plans():
 
 def test_pickled_controller_keeps_planning_warm():
     T = 24
-    ctrl = MPCController(PAPER, T, u_min=10.0, u_max=30.0, energy_budget=400.0)
+    ctrl = MPCController(
+        PAPER, T, constraints=MPCConstraints(u_min=10.0, u_max=30.0, energy_budget=400.0)
+    )
     S1, S2 = _paper_forecasts(T, 2)
     ctrl.plan(1.0, S1)
     clone = pickle.loads(pickle.dumps(ctrl))
@@ -182,7 +204,12 @@ def test_pickled_controller_keeps_planning_warm():
 
 def test_warm_start_off_solves_every_plan_cold():
     T = 24
-    ctrl = MPCController(PAPER, T, u_min=10.0, u_max=30.0, energy_budget=400.0, warm_start=False)
+    ctrl = MPCController(
+        PAPER,
+        T,
+        constraints=MPCConstraints(u_min=10.0, u_max=30.0, energy_budget=400.0),
+        warm_start=False,
+    )
     for S in _paper_forecasts(T, 3):
         assert not ctrl.plan(1.0, S).info["warm_start"]
 
@@ -190,12 +217,19 @@ def test_warm_start_off_solves_every_plan_cold():
 def test_a_pickled_warm_start_of_another_layout_restarts_cold():
     """A controller pickled with another warm-start layout plans exactly, cold first."""
     T = 24
-    ctrl = MPCController(PAPER, T, u_min=10.0, u_max=30.0, energy_budget=400.0)
+    ctrl = MPCController(
+        PAPER, T, constraints=MPCConstraints(u_min=10.0, u_max=30.0, energy_budget=400.0)
+    )
     S1, S2, S3 = _paper_forecasts(T, 3)
     ctrl.plan(1.0, S1)
     ctrl._warm.layout = 1  # as an older version wrote it
     clone = pickle.loads(pickle.dumps(ctrl))
-    cold = MPCController(PAPER, T, u_min=10.0, u_max=30.0, energy_budget=400.0, warm_start=False)
+    cold = MPCController(
+        PAPER,
+        T,
+        constraints=MPCConstraints(u_min=10.0, u_max=30.0, energy_budget=400.0),
+        warm_start=False,
+    )
     a = clone.plan(1.0, S2)
     assert not a.info["warm_start"]
     np.testing.assert_array_equal(a.u, cold.plan(1.0, S2).u)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from battery_adv_env import InputDrivenSystem
-from battery_adv_env.control import MPCController, PlanBatch
+from battery_adv_env.control import MPCConstraints, MPCController, PlanBatch
 from battery_adv_env.control.mpc import batch_act
 from battery_adv_env.control.mpc.batch import PARALLEL_MIN_BATCH
 from battery_adv_env.envs import BatteryStorageVectorEnv
@@ -50,7 +50,7 @@ CASES = {
 @pytest.mark.parametrize("kw", CASES.values(), ids=CASES.keys())
 def test_plan_batch_equals_separate_plans(kw, N):
     # a batch solves cold: compare with cold plans, solver path ("iterations") included
-    ctrl = MPCController(PAPER, T, warm_start=False, **kw)
+    ctrl = MPCController(PAPER, T, warm_start=False, constraints=MPCConstraints(**kw))
     S = _forecasts(N, seed=N)
     x0s = np.linspace(-2.0, 2.0, N).reshape(N, 1)
     batch = ctrl.plan_batch(x0s, S)
@@ -76,14 +76,20 @@ def test_multivariate_system_and_reference_method():
     S = _forecasts(PARALLEL_MIN_BATCH, T=6, p=2) / 10.0
     x0s = np.random.default_rng(1).normal(size=(PARALLEL_MIN_BATCH, 2))
     for method, N in (("fast", PARALLEL_MIN_BATCH), ("reference", 2)):
-        ctrl = MPCController(system, 6, u_min=0.0, u_max=1.5, method=method, warm_start=False)
+        ctrl = MPCController(
+            system,
+            6,
+            constraints=MPCConstraints(u_min=0.0, u_max=1.5),
+            method=method,
+            warm_start=False,
+        )
         batch = ctrl.plan_batch(x0s[:N], S[:N])
         for i, plan in enumerate(batch):
             _assert_plan_equal(plan, ctrl.plan(x0s[i], S[i]))
 
 
 def test_flat_shapes_lists_and_indexing():
-    ctrl = MPCController(PAPER, T, u_min=10.0, u_max=30.0)
+    ctrl = MPCController(PAPER, T, constraints=MPCConstraints(u_min=10.0, u_max=30.0))
     S = _forecasts(3)
     batch = ctrl.plan_batch(np.ones(3), S[:, :, 0])
     same = ctrl.plan_batch(np.ones((3, 1)).tolist(), S.tolist())
@@ -97,7 +103,7 @@ def test_flat_shapes_lists_and_indexing():
 
 
 def test_inputs_are_copied_not_modified():
-    ctrl = MPCController(PAPER, T, u_min=10.0, u_max=30.0)
+    ctrl = MPCController(PAPER, T, constraints=MPCConstraints(u_min=10.0, u_max=30.0))
     S, x0s = _forecasts(2), np.ones((2, 1))
     S_before = S.copy()
     batch = ctrl.plan_batch(x0s, S)
@@ -124,7 +130,7 @@ def test_inputs_are_copied_not_modified():
     ],
 )  # fmt: skip
 def test_bad_batches_raise_naming_the_argument(x0s, forecasts, error, match):
-    ctrl = MPCController(PAPER, T, u_min=10.0, u_max=30.0)
+    ctrl = MPCController(PAPER, T, constraints=MPCConstraints(u_min=10.0, u_max=30.0))
     with pytest.raises(error, match=match):
         ctrl.plan_batch(x0s, forecasts)
 
@@ -151,8 +157,11 @@ def test_act_batch_equals_per_env_act_over_episodes(replan, kw):
     env = BatteryStorageVectorEnv(
         N, demand=demand, episode_length=5, forecast_horizon=H, u_min=8.0, u_max=12.0
     )
-    batch_ctrl = MPCController(PAPER, horizon, replan=replan, **kw)
-    singles = [MPCController(PAPER, horizon, replan=replan, **kw) for _ in range(N)]
+    batch_ctrl = MPCController(PAPER, horizon, replan=replan, constraints=MPCConstraints(**kw))
+    singles = [
+        MPCController(PAPER, horizon, replan=replan, constraints=MPCConstraints(**kw))
+        for _ in range(N)
+    ]
     obs, _ = env.reset(seed=2)
     for _ in range(13):  # two episodes and the autoreset between them
         actions = batch_ctrl.act_batch(obs)
@@ -179,8 +188,8 @@ def test_act_batch_warm_start_agrees_with_cold_plans_along_a_long_run(rounds, mo
     rng = np.random.default_rng(7)
     demand = 17.0 + 6.0 * np.sin(np.arange(400) / 4.0) + rng.normal(scale=1.0, size=400)
     env = BatteryStorageVectorEnv(N, demand=demand, episode_length=30, forecast_horizon=horizon)
-    ctrl = MPCController(PAPER, horizon, u_min=12.0, u_max=21.0)
-    cold = MPCController(PAPER, horizon, u_min=12.0, u_max=21.0)
+    ctrl = MPCController(PAPER, horizon, constraints=MPCConstraints(u_min=12.0, u_max=21.0))
+    cold = MPCController(PAPER, horizon, constraints=MPCConstraints(u_min=12.0, u_max=21.0))
     obs, _ = env.reset(seed=0)
     active = 0
     for _ in range(40):

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 
 from battery_adv_env import InputDrivenSystem
-from battery_adv_env.control import LQRController, MPCController
+from battery_adv_env.control import LQRController, MPCConstraints, MPCController
 from battery_adv_env.control.sensitivity.state import mpc_jacobians
 from tests.control.mpc_reference import constrained_instances
 from tests.control.test_mpc_jacobian import active_pattern, same_pattern
@@ -39,7 +39,7 @@ def stable_along_steps(ctrl, x0, S, h, kw, base):
 @given(constrained_instances(max_T=8))
 def test_mpc_first_action_jacobians_match_central_differences(inst):
     system, T, x0, S, kw = inst
-    ctrl = MPCController(system, T, **kw)
+    ctrl = MPCController(system, T, constraints=MPCConstraints(**kw))
     fa = ctrl.first_action_jacobians(x0, S)
     plan = ctrl.plan(x0, S)
     assume(plan.status == "optimal")
@@ -67,7 +67,7 @@ def test_mpc_whole_plan_state_jacobian_matches_central_differences():
         np.eye(2),
     )  # fmt: skip
     kw = {"u_min": -0.6, "u_max": 0.6, "x_max": 2.0}
-    ctrl = MPCController(system, 6, **kw)
+    ctrl = MPCController(system, 6, constraints=MPCConstraints(**kw))
     x0, S = np.array([1.8, -0.9]), 0.3 * np.cos(np.arange(6.0)).reshape(6, 1)
     plan = ctrl.plan(x0, S)
     jx, _ = mpc_jacobians(system, 6, ctrl.bounds, plan)
@@ -95,7 +95,9 @@ def test_lqr_first_action_jacobians_are_the_closed_form_rows():
 
 
 def test_first_action_jacobians_reject_bad_input():
-    ctrl = MPCController(InputDrivenSystem.paper(), 3, u_min=0.0, u_max=1.0)
+    ctrl = MPCController(
+        InputDrivenSystem.paper(), 3, constraints=MPCConstraints(u_min=0.0, u_max=1.0)
+    )
     with pytest.raises(ValueError, match="forecast"):
         ctrl.first_action_jacobians(1.0, np.ones(4))
     with pytest.raises(ValueError, match="x0"):

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.attacks import CostAttack, GradientAttack, RandomAttack
-from battery_adv_env.control import LQRController, MPCController
+from battery_adv_env.control import LQRController, MPCConstraints, MPCController
 from battery_adv_env.defenses import Certificate, RobustMPCController, certify
 from tests.strategies import systems
 
@@ -93,12 +93,12 @@ def test_lqr_attacks_stay_below(norm: str) -> None:
     ],
 )
 def test_mpc_attacks_stay_below(kw: dict) -> None:
-    ctrl = MPCController(PAPER, T, **kw)
+    ctrl = MPCController(PAPER, T, constraints=MPCConstraints(**kw))
     _check_below(ctrl, PAPER, 1.0, S12, 1.0, "l2")
 
 
 def test_mpc_without_binding_constraints_is_theorem_1() -> None:
-    ctrl = MPCController(PAPER, T, u_min=-1e3, u_max=1e3)
+    ctrl = MPCController(PAPER, T, constraints=MPCConstraints(u_min=-1e3, u_max=1e3))
     lam1, _ = PAPER.dominant_eig(T)
     assert certify(ctrl, 1.0, S12, 0.5).cost == pytest.approx(0.25 * lam1, rel=1e-6)
 
@@ -114,7 +114,7 @@ def test_mpc_certificate_on_random_systems(drawn, delta: float, norm: str) -> No
     kw = {"u_min": -0.5 * scale, "u_max": 0.6 * scale}
     if rng.uniform() < 0.5:
         kw["energy_budget"] = 0.7 * float(np.abs(free).sum()) + 1e-3
-    ctrl = MPCController(system, horizon, **kw)
+    ctrl = MPCController(system, horizon, constraints=MPCConstraints(**kw))
     _check_below(ctrl, system, x0, S, delta, norm, seed=int(rng.integers(1000)))
 
 
@@ -123,13 +123,13 @@ def test_mpc_certificate_on_random_systems(drawn, delta: float, norm: str) -> No
     "kw", [{"u_min": 0.0, "u_max": 30.0}, {"u_min": 10.0, "u_max": 30.0, "energy_budget": 190.0}]
 )
 def test_robust_attacks_stay_below(kw: dict) -> None:
-    ctrl = RobustMPCController(PAPER, T, 1.0, **kw)
+    ctrl = RobustMPCController(PAPER, T, 1.0, constraints=MPCConstraints(**kw))
     res = _check_below(ctrl, PAPER, 1.0, S12, 1.0, "l2")
     assert res["cost"][1] < np.inf
 
 
 def test_robust_certificate_of_a_smaller_budget_is_smaller() -> None:
-    ctrl = RobustMPCController(PAPER, T, 1.0, u_min=0.0, u_max=30.0)
+    ctrl = RobustMPCController(PAPER, T, 1.0, constraints=MPCConstraints(u_min=0.0, u_max=30.0))
     assert certify(ctrl, 1.0, S12, 0.5).cost < certify(ctrl, 1.0, S12, 1.0).cost
 
 
@@ -154,7 +154,12 @@ def test_bad_inputs() -> None:
     with pytest.raises(TypeError, match="got Shifted"):
         certify(Shifted(PAPER, T), 1.0, S12, 0.1)
     with pytest.raises(ValueError, match="`controller` must not have state bounds"):
-        certify(MPCController(PAPER, T, x_min=-5.0, x_max=5.0), 1.0, S12, 0.1)
+        certify(
+            MPCController(PAPER, T, constraints=MPCConstraints(x_min=-5.0, x_max=5.0)),
+            1.0,
+            S12,
+            0.1,
+        )
     robust = RobustMPCController(PAPER, T, 0.5)
     with pytest.raises(ValueError, match="`delta` must be at most the robust controller's radius"):
         certify(robust, 1.0, S12, 0.6)

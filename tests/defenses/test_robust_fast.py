@@ -8,7 +8,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from battery_adv_env import InputDrivenSystem
-from battery_adv_env.control import MPCController
+from battery_adv_env.control import MPCConstraints, MPCController
 from battery_adv_env.defenses import RobustMPCController
 from battery_adv_env.defenses.robust._jacobian import polish
 from tests.strategies import systems
@@ -23,7 +23,9 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
 
 def _three(system, horizon, delta, x0, S, **kw):
     plans = [
-        RobustMPCController(system, horizon, delta, method=method, **kw).plan(x0, S)
+        RobustMPCController(
+            system, horizon, delta, method=method, constraints=MPCConstraints(**kw)
+        ).plan(x0, S)
         for method in ("fast", "socp", "reference")
     ]
     return plans
@@ -133,7 +135,9 @@ def test_fast_with_binding_energy_and_state_bounds(budget: float) -> None:
 
 def test_fast_plan_is_a_fixed_point_of_the_polish() -> None:
     T, S = 24, 17.0 + 6.0 * np.sin(np.arange(24) / 4.0)
-    ctrl = RobustMPCController(PAPER, T, 2.0, u_min=10.0, u_max=30.0, energy_budget=390.0)
+    ctrl = RobustMPCController(
+        PAPER, T, 2.0, constraints=MPCConstraints(u_min=10.0, u_max=30.0, energy_budget=390.0)
+    )
     x0 = np.ones(1)
     plan = ctrl.plan(x0, S)  # builds the solver
     free, k, gh0 = ctrl._lifted_terms(x0, S.reshape(-1, 1))

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 import battery_adv_env.envs  # noqa: F401  (registers the env ids)
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.attacks import CostAttack, GradientAttack, RandomAttack
-from battery_adv_env.control import MPCController
+from battery_adv_env.control import MPCConstraints, MPCController
 from battery_adv_env.defenses import RobustMPCController
 from tests.strategies import systems
 
@@ -47,8 +47,10 @@ def _random_bounds(system: InputDrivenSystem, rng: np.random.Generator, horizon:
 @pytest.mark.parametrize("delta", [0.5, 3.0])
 def test_fast_matches_sdp_reference(name: str, delta: float) -> None:
     kw = CASES[name]
-    fast = RobustMPCController(PAPER, T, delta, **kw).plan(1.0, S12)
-    ref = RobustMPCController(PAPER, T, delta, method="reference", **kw).plan(1.0, S12)
+    fast = RobustMPCController(PAPER, T, delta, constraints=MPCConstraints(**kw)).plan(1.0, S12)
+    ref = RobustMPCController(
+        PAPER, T, delta, method="reference", constraints=MPCConstraints(**kw)
+    ).plan(1.0, S12)
     assert fast.status == ref.status
     assert _rel(fast.u, ref.u) <= 1e-6
     wc_f, wc_r = fast.info["worst_case_cost"], ref.info["worst_case_cost"]
@@ -63,8 +65,10 @@ def test_fast_matches_sdp_on_random_systems(drawn, delta: float) -> None:
     kw = _random_bounds(system, rng, horizon)
     x0 = rng.normal(size=system.n)
     S = rng.normal(size=(horizon, system.p))
-    fast = RobustMPCController(system, horizon, delta, **kw).plan(x0, S)
-    ref = RobustMPCController(system, horizon, delta, method="reference", **kw).plan(x0, S)
+    fast = RobustMPCController(system, horizon, delta, constraints=MPCConstraints(**kw)).plan(x0, S)
+    ref = RobustMPCController(
+        system, horizon, delta, method="reference", constraints=MPCConstraints(**kw)
+    ).plan(x0, S)
     assert fast.status == "optimal"
     assert ref.status in ("optimal", "inaccurate")
     wc_fast, wc_ref = fast.info["worst_case_cost"], ref.info["worst_case_cost"]
@@ -82,7 +86,7 @@ def test_fast_matches_sdp_on_random_systems(drawn, delta: float) -> None:
 # -- the S-lemma worst case is attained and never exceeded ---------------------------------
 @pytest.mark.parametrize("name", list(CASES)[:4])
 def test_worst_case_is_attained_and_an_upper_bound(name: str) -> None:
-    ctrl = RobustMPCController(PAPER, T, 2.0, **CASES[name])
+    ctrl = RobustMPCController(PAPER, T, 2.0, constraints=MPCConstraints(**CASES[name]))
     plan = ctrl.plan(1.0, S12)
     wc = plan.info["worst_case_cost"]
     d_star = plan.info["worst_case_demand"] - S12.reshape(-1, 1)
@@ -106,7 +110,7 @@ def test_worst_case_is_attained_and_an_upper_bound(name: str) -> None:
 @pytest.mark.parametrize("name", ["box", "box+energy"])
 def test_realised_cost_under_attacks_stays_below_worst_case(name: str) -> None:
     delta = 2.0
-    ctrl = RobustMPCController(PAPER, T, delta, **CASES[name])
+    ctrl = RobustMPCController(PAPER, T, delta, constraints=MPCConstraints(**CASES[name]))
     attacks = [
         CostAttack(ctrl, delta),
         CostAttack(ctrl, delta, sign=-1),
@@ -124,9 +128,9 @@ def test_realised_cost_under_attacks_stays_below_worst_case(name: str) -> None:
 
 def test_robust_lowers_the_worst_case_of_the_nominal_plan() -> None:
     kw = {"u_min": 0.0, "u_max": 30.0}
-    robust = RobustMPCController(PAPER, T, 2.0, **kw).plan(1.0, S12)
-    nominal = MPCController(PAPER, T, **kw).plan(1.0, S12)
-    probe = RobustMPCController(PAPER, T, 2.0, **kw)
+    robust = RobustMPCController(PAPER, T, 2.0, constraints=MPCConstraints(**kw)).plan(1.0, S12)
+    nominal = MPCController(PAPER, T, constraints=MPCConstraints(**kw)).plan(1.0, S12)
+    probe = RobustMPCController(PAPER, T, 2.0, constraints=MPCConstraints(**kw))
     # the worst case of the nominal plan, through the robust controller's own S-lemma evaluation
     wc_nominal = probe._make_plan(np.ones(1), S12.reshape(-1, 1), nominal.u, None, None, "x", {})
     assert robust.info["worst_case_cost"] < wc_nominal.info["worst_case_cost"]
@@ -137,17 +141,20 @@ def test_robust_lowers_the_worst_case_of_the_nominal_plan() -> None:
 @pytest.mark.parametrize("name", list(CASES))
 def test_delta_zero_is_the_mpc(name: str) -> None:
     kw = CASES[name]
-    robust = RobustMPCController(PAPER, T, 0.0, **kw)
-    mpc = MPCController(PAPER, T, **kw)
+    robust = RobustMPCController(PAPER, T, 0.0, constraints=MPCConstraints(**kw))
+    mpc = MPCController(PAPER, T, constraints=MPCConstraints(**kw))
     np.testing.assert_array_equal(robust.plan(1.0, S12).u, mpc.plan(1.0, S12).u)
     np.testing.assert_array_equal(robust.jacobian(1.0, S12), mpc.jacobian(1.0, S12))
 
 
 def test_small_delta_approaches_the_mpc() -> None:
     kw = CASES["box+energy"]
-    mpc = MPCController(PAPER, T, **kw).plan(1.0, S12).u
+    mpc = MPCController(PAPER, T, constraints=MPCConstraints(**kw)).plan(1.0, S12).u
     gaps = [
-        _rel(RobustMPCController(PAPER, T, d, **kw).plan(1.0, S12).u, mpc) for d in (1e-1, 1e-3)
+        _rel(
+            RobustMPCController(PAPER, T, d, constraints=MPCConstraints(**kw)).plan(1.0, S12).u, mpc
+        )
+        for d in (1e-1, 1e-3)
     ]
     assert gaps[1] < gaps[0]
     assert gaps[1] < 1e-2
@@ -156,7 +163,7 @@ def test_small_delta_approaches_the_mpc() -> None:
 def test_state_bounds_are_robust() -> None:
     kw = CASES["box+state"]
     delta = 0.5
-    ctrl = RobustMPCController(PAPER, T, delta, **kw)
+    ctrl = RobustMPCController(PAPER, T, delta, constraints=MPCConstraints(**kw))
     plan = ctrl.plan(1.0, S12)
     assert plan.status == "optimal"
     lifted = PAPER.lift(T)
@@ -175,14 +182,18 @@ def test_state_bounds_are_robust() -> None:
 
 
 def test_unreachable_tightened_bounds_are_infeasible() -> None:
-    plan = RobustMPCController(PAPER, T, 3.0, **CASES["box+state"]).plan(1.0, S12)
+    plan = RobustMPCController(
+        PAPER, T, 3.0, constraints=MPCConstraints(**CASES["box+state"])
+    ).plan(1.0, S12)
     assert plan.status == "infeasible"
     assert np.all(plan.u >= 0.0)
     assert np.all(plan.u <= 30.0)
 
 
 def test_deterministic_and_inputs_untouched() -> None:
-    ctrl = RobustMPCController(PAPER, T, 1.0, **CASES["free-sign energy"])
+    ctrl = RobustMPCController(
+        PAPER, T, 1.0, constraints=MPCConstraints(**CASES["free-sign energy"])
+    )
     S = S12.copy()
     a, b = ctrl.plan(1.0, S), ctrl.plan(1.0, S)
     np.testing.assert_array_equal(a.u, b.u)
@@ -212,7 +223,7 @@ def _finite_difference(ctrl, x0, S: np.ndarray, eps: float = 1e-5) -> np.ndarray
     ],
 )
 def test_jacobian_matches_finite_differences(name: str, delta: float) -> None:
-    ctrl = RobustMPCController(PAPER, T, delta, **CASES[name])
+    ctrl = RobustMPCController(PAPER, T, delta, constraints=MPCConstraints(**CASES[name]))
     plan, jac = ctrl.jacobian_with_plan(1.0, S12)
     assert plan.status == "optimal"
     assert plan.info["polished"]
@@ -234,7 +245,7 @@ def test_jacobian_on_random_systems(drawn, delta: float) -> None:
     system, rng = drawn
     horizon = 5
     kw = _random_bounds(system, rng, horizon)
-    ctrl = RobustMPCController(system, horizon, delta, **kw)
+    ctrl = RobustMPCController(system, horizon, delta, constraints=MPCConstraints(**kw))
     x0, S = rng.normal(size=system.n), rng.normal(size=(horizon, system.p))
     plan, jac = ctrl.jacobian_with_plan(x0, S)
     assert plan.status == "optimal"
@@ -248,7 +259,7 @@ def test_jacobian_on_random_systems(drawn, delta: float) -> None:
 
 
 def test_gradient_attack_runs_white_box() -> None:
-    ctrl = RobustMPCController(PAPER, T, 1.0, **CASES["box"])
+    ctrl = RobustMPCController(PAPER, T, 1.0, constraints=MPCConstraints(**CASES["box"]))
     res = GradientAttack(ctrl, "max_u", 1.0, method="pgd", steps=5).perturb(1.0, S12)
     assert res.target_after >= res.target_before
 
@@ -259,7 +270,9 @@ def test_drives_the_arima_env() -> None:
     obs, _ = env.reset(seed=0)
     horizon = min(12, obs["forecast"].shape[0])
     system = env.unwrapped.system
-    ctrl = RobustMPCController(system, horizon, 1.0, u_min=1.0, u_max=5.0)
+    ctrl = RobustMPCController(
+        system, horizon, 1.0, constraints=MPCConstraints(u_min=1.0, u_max=5.0)
+    )
     total, steps, done = 0.0, 0, False
     while not done:
         action = ctrl.act(obs)
@@ -291,8 +304,10 @@ def test_drives_the_arima_env() -> None:
     ],
 )
 def test_bad_arguments(kwargs: dict, error: type, match: str) -> None:
+    keys = ("u_min", "u_max", "x_min", "x_max", "energy_budget")
+    bounds = {k: kwargs.pop(k) for k in list(kwargs) if k in keys}
     with pytest.raises(error, match=match.replace("(", r"\(")):
-        RobustMPCController(PAPER, T, **kwargs)
+        RobustMPCController(PAPER, T, **kwargs, constraints=MPCConstraints(**bounds))
 
 
 def test_bad_plan_inputs() -> None:
@@ -308,7 +323,7 @@ def test_bad_plan_inputs() -> None:
 def test_pickles_and_plans_the_same() -> None:
     import pickle
 
-    ctrl = RobustMPCController(PAPER, T, 1.0, **CASES["box+energy"])
+    ctrl = RobustMPCController(PAPER, T, 1.0, constraints=MPCConstraints(**CASES["box+energy"]))
     u = ctrl.plan(1.0, S12).u
     np.testing.assert_array_equal(pickle.loads(pickle.dumps(ctrl)).plan(1.0, S12).u, u)
 
@@ -316,7 +331,7 @@ def test_pickles_and_plans_the_same() -> None:
 def test_is_a_victim_of_evaluate() -> None:
     from battery_adv_env.evaluation import evaluate
 
-    ctrl = RobustMPCController(PAPER, T, 1.0, u_min=0.0, u_max=30.0)
+    ctrl = RobustMPCController(PAPER, T, 1.0, constraints=MPCConstraints(u_min=0.0, u_max=30.0))
     df = evaluate(np.stack([S12, S12 + 1.0]), attacks=["cost"], deltas=[1.0], controller=ctrl)
     attacked = df[df["attack"] == "cost"].sort_values("series" if "series" in df else "cost")
     for _, row in attacked.iterrows():

@@ -125,14 +125,24 @@ def test_package_lqr_through_the_env_reproduces_its_array_plan_exactly():
 
 
 def test_mpc_driven_by_the_env_reproduces_its_array_plans_exactly():
-    from battery_adv_env.control import MPCController
+    from battery_adv_env.control import MPCConstraints, MPCController
 
     T, H = 24, 12
     demand = 17.0 + 6.0 * np.sin(np.arange(100) / 4.0)
     bounds = {"u_min": 10.0, "u_max": 30.0}
     env = BatteryStorageEnv(demand=demand, episode_length=T, forecast_horizon=H, **bounds)
-    open_loop = MPCController(PAPER, H, replan=False, energy_budget=150.0, **bounds)
-    receding = MPCController(PAPER, H, replan=True, energy_budget=150.0, **bounds)
+    open_loop = MPCController(
+        PAPER,
+        H,
+        constraints=MPCConstraints(energy_budget=150.0, **bounds),
+        replan=False,
+    )
+    receding = MPCController(
+        PAPER,
+        H,
+        constraints=MPCConstraints(energy_budget=150.0, **bounds),
+        replan=True,
+    )
     obs, _ = env.reset(seed=0, options={"window": 3})
     real = env.real_demand
     first = open_loop.plan(1.0, real[:H])

@@ -3,10 +3,11 @@ import pytest
 
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.attacks import RandomAttack
-from battery_adv_env.control import LQRController, MPCController
+from battery_adv_env.control import LQRController, MPCConstraints, MPCController
 from battery_adv_env.evaluation.closed_loop_evaluate import closed_loop_evaluate
 from battery_adv_env.evaluation.engine import COLUMNS
 from battery_adv_env.evaluation.receding_horizon import run_episode
+from battery_adv_env.evaluation.settings import AttackSettings, RunSettings
 
 
 def _manual_receding_horizon(system, ctrl, S, T, x0, lo, hi):
@@ -30,7 +31,11 @@ def test_clean_episode_is_the_receding_horizon_loop(kind):
     if kind == "lqr":
         ctrl, lo, hi = LQRController(system, 5), -np.inf, np.inf
     else:
-        ctrl, lo, hi = MPCController(system, 5, u_min=1.0, u_max=1.4), 1.0, 1.4
+        ctrl, lo, hi = (
+            MPCController(system, 5, constraints=MPCConstraints(u_min=1.0, u_max=1.4)),
+            1.0,
+            1.4,
+        )
     ep = run_episode(S, ctrl, episode_length=10, x0=1.0, u_min=lo, u_max=hi)
     u, x = _manual_receding_horizon(system, ctrl, S, 10, 1.0, lo, hi)
     np.testing.assert_allclose(ep["u"], u, rtol=1e-10, atol=1e-12)
@@ -93,10 +98,28 @@ def test_closed_loop_frame():
         ),
         (lambda: closed_loop_evaluate(np.ones((2, 5)), horizon=0), ValueError, "horizon"),
         (lambda: closed_loop_evaluate(np.ones((2, 5)), system=1), TypeError, "system"),
-        (lambda: closed_loop_evaluate(np.ones((2, 5)), seed="a"), TypeError, "seed"),
-        (lambda: closed_loop_evaluate(np.ones((2, 5)), norm="l7"), ValueError, "norm"),
-        (lambda: closed_loop_evaluate(np.ones((2, 5)), seed=-1), ValueError, "`seed` must be >="),
-        (lambda: closed_loop_evaluate(np.ones((2, 5)), n_jobs=0), ValueError, "`n_jobs` must be"),
+        (
+            lambda: closed_loop_evaluate(np.ones((2, 5)), attack_settings=AttackSettings(seed="a")),
+            TypeError,
+            "seed",
+        ),
+        (
+            lambda: closed_loop_evaluate(
+                np.ones((2, 5)), attack_settings=AttackSettings(norm="l7")
+            ),
+            ValueError,
+            "norm",
+        ),
+        (
+            lambda: closed_loop_evaluate(np.ones((2, 5)), attack_settings=AttackSettings(seed=-1)),
+            ValueError,
+            "`seed` must be >=",
+        ),
+        (
+            lambda: closed_loop_evaluate(np.ones((2, 5)), run_settings=RunSettings(n_jobs=0)),
+            ValueError,
+            "`n_jobs` must be",
+        ),
         (
             lambda: closed_loop_evaluate(np.ones((2, 5)), attacks=["this:s"]),
             ValueError,

@@ -1,4 +1,5 @@
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pandas as pd
@@ -7,7 +8,7 @@ from hypothesis import given, settings
 
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.attacks import CostAttack, GradientAttack, RandomAttack
-from battery_adv_env.control import LQRController, MPCController
+from battery_adv_env.control import LQRController, MPCConstraints, MPCController
 from battery_adv_env.evaluation.engine import COLUMNS
 from battery_adv_env.evaluation.evaluate import evaluate
 from battery_adv_env.evaluation.registry import (
@@ -18,6 +19,7 @@ from battery_adv_env.evaluation.registry import (
     get_attack,
     register_attack,
 )
+from battery_adv_env.evaluation.settings import AttackSettings, RunSettings
 from battery_adv_env.studies.paper.protocol import arima_set
 from tests.strategies import systems
 
@@ -82,7 +84,11 @@ def test_paper_cost_attack_matches_theorem1(arima):
 
 
 def test_batched_lqr_equals_row_by_row(arima):
-    kw = {"attacks": ["cost", "random", "max_u", "l1_u"], "deltas": [0.3, 3.0], "keep_arrays": True}
+    kw = {
+        "attacks": ["cost", "random", "max_u", "l1_u"],
+        "deltas": [0.3, 3.0],
+        "run_settings": RunSettings(keep_arrays=True),
+    }
     fast = evaluate(arima, **kw)
     slow = evaluate(arima, controller=PerRowLQR(InputDrivenSystem.paper(), 50), **kw)
     assert set(slow["controller"]) == {"perrowlqr"}
@@ -97,7 +103,9 @@ def test_batched_lqr_equals_row_by_row(arima):
 def test_rows_match_the_attack_api_and_the_rollout_cost(arima):
     system = InputDrivenSystem.paper()
     ctrl = LQRController(system, 50)
-    df = evaluate(arima, attacks=["cost", "random"], deltas=[1.0], keep_arrays=True)
+    df = evaluate(
+        arima, attacks=["cost", "random"], deltas=[1.0], run_settings=RunSettings(keep_arrays=True)
+    )
     for row in df.to_dict("records"):
         S = arima.values[row["series"]]
         assert row["cost"] == pytest.approx(system.cost(row["u"], S, 1.0), rel=1e-10)
@@ -115,7 +123,9 @@ def test_rows_match_the_attack_api_and_the_rollout_cost(arima):
 def test_random_attack_is_the_papers_integer_noise(arima):
     # S_hat - S = delta z / ||z||_2 with z integers in [-20, 20): some max |z| = k <= 20 makes
     # (S_hat - S) * k / max|S_hat - S| integer-valued
-    df = evaluate(arima, attacks=["random"], deltas=[1.0], keep_arrays=True)
+    df = evaluate(
+        arima, attacks=["random"], deltas=[1.0], run_settings=RunSettings(keep_arrays=True)
+    )
     for row in df[df["attack"] == "random"].to_dict("records"):
         d = row["forecast"].ravel() - arima.values[row["series"]]
         z = [d * k / np.abs(d).max() for k in range(1, 21)]
@@ -127,35 +137,40 @@ def test_seeded_and_chunking_changes_only_rounding(arima):
     a = evaluate(arima, **kw)
     pd.testing.assert_frame_equal(a, evaluate(arima, **kw), check_exact=True)
     # BLAS blocks batches of another width differently: equal up to rounding only
-    other_chunks = evaluate(arima, chunk_size=3, **kw)
+    other_chunks = evaluate(arima, **kw, run_settings=RunSettings(chunk_size=3))
     pd.testing.assert_frame_equal(a, other_chunks, check_exact=False, rtol=1e-12, atol=1e-10)
-    other = evaluate(arima, seed=1, **kw)
+    other = evaluate(arima, **kw, attack_settings=AttackSettings(seed=1))
     assert not np.allclose(a["cost"], other["cost"])
 
 
 # several chunks per run: every backend must give the same frame, bit for bit
-PARALLEL_KW = {"attacks": ["random", "cost"], "deltas": [0.3, 1.0], "chunk_size": 2}
+PARALLEL_KW = {"attacks": ["random", "cost"], "deltas": [0.3, 1.0]}
+CHUNKS = RunSettings(chunk_size=2)
 
 
 def test_joblib_processes_give_the_same_frame(arima):
-    local = evaluate(arima, **PARALLEL_KW)
-    pd.testing.assert_frame_equal(local, evaluate(arima, n_jobs=2, **PARALLEL_KW), check_exact=True)
+    local = evaluate(arima, **PARALLEL_KW, run_settings=CHUNKS)
+    pd.testing.assert_frame_equal(
+        local,
+        evaluate(arima, **PARALLEL_KW, run_settings=replace(CHUNKS, n_jobs=2)),
+        check_exact=True,
+    )
 
 
 def test_dask_client_and_backend_give_the_same_frame(arima):
     joblib = pytest.importorskip("joblib")
     distributed = pytest.importorskip("distributed")
-    local = evaluate(arima, **PARALLEL_KW)
+    local = evaluate(arima, **PARALLEL_KW, run_settings=CHUNKS)
     with (
         distributed.LocalCluster(
             n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None
         ) as cluster,
         distributed.Client(cluster) as client,
     ):
-        on_client = evaluate(arima, client=client, **PARALLEL_KW)
+        on_client = evaluate(arima, **PARALLEL_KW, run_settings=replace(CHUNKS, client=client))
         pd.testing.assert_frame_equal(local, on_client, check_exact=True)
         with joblib.parallel_config(backend="dask"):
-            on_backend = evaluate(arima, n_jobs=-1, **PARALLEL_KW)
+            on_backend = evaluate(arima, **PARALLEL_KW, run_settings=replace(CHUNKS, n_jobs=-1))
         pd.testing.assert_frame_equal(local, on_backend, check_exact=True)
 
 
@@ -217,15 +232,17 @@ def test_module_callable_is_not_imported_without_allow_import(monkeypatch):
             ValueError,
             "controller_options",
         ),
-        ({"norm": "l3"}, ValueError, "norm"),
-        ({"method": "newton"}, ValueError, "method"),
-        ({"seed": 1.5}, TypeError, "seed"),
-        ({"seed": -1}, ValueError, r"`seed` must be >= 0, got -1"),
-        ({"n_jobs": "2"}, TypeError, "n_jobs"),
-        ({"n_jobs": 0}, ValueError, r"`n_jobs` must be >= 1 or -1 .*, got 0"),
-        ({"n_jobs": -2}, ValueError, r"`n_jobs` must be >= 1 or -1 .*, got -2"),
-        ({"chunk_size": 0}, ValueError, "chunk_size"),
-        ({"steps": 0}, ValueError, "steps"),
+        ({"attack_settings": {"norm": "l3"}}, ValueError, "norm"),
+        ({"attack_settings": {"method": "newton"}}, ValueError, "method"),
+        ({"attack_settings": {"seed": 1.5}}, TypeError, "seed"),
+        ({"attack_settings": {"seed": -1}}, ValueError, r"`seed` must be >= 0, got -1"),
+        ({"run_settings": {"n_jobs": "2"}}, TypeError, "n_jobs"),
+        ({"run_settings": {"n_jobs": 0}}, ValueError, r"`n_jobs` must be >= 1 or -1 .*, got 0"),
+        ({"run_settings": {"n_jobs": -2}}, ValueError, r"`n_jobs` must be >= 1 or -1 .*, got -2"),
+        ({"run_settings": {"chunk_size": 0}}, ValueError, "chunk_size"),
+        ({"attack_settings": {"steps": 0}}, ValueError, "steps"),
+        ({"attack_settings": "pgd"}, TypeError, "attack_settings"),
+        ({"run_settings": 2}, TypeError, "run_settings"),
         ({"system": "paper"}, TypeError, "system"),
         ({"x0": [1.0, 2.0]}, ValueError, "x0"),
         ({"dataset": 3}, TypeError, "dataset"),
@@ -234,7 +251,16 @@ def test_module_callable_is_not_imported_without_allow_import(monkeypatch):
 def test_bad_inputs(kwargs, error, match):
     kwargs = {"series": np.ones((2, 5)), **kwargs}
     with pytest.raises(error, match=match):
-        evaluate(kwargs.pop("series"), **kwargs)
+        _evaluate_with_settings(**kwargs)
+
+
+def _evaluate_with_settings(series, **kwargs):
+    """`evaluate`, the settings given as dicts made first (their fields are checked then)."""
+    kinds = {"attack_settings": AttackSettings, "run_settings": RunSettings}
+    for key, kind in kinds.items():
+        if isinstance(kwargs.get(key), dict):
+            kwargs[key] = kind(**kwargs[key])
+    return evaluate(series, **kwargs)
 
 
 @pytest.mark.parametrize(
@@ -264,13 +290,13 @@ def mpc_frame(arima):
         deltas=[0.3, 3.0],
         controller="mpc",
         controller_options={"u_min": 1.0, "u_max": 5.0},
-        keep_arrays=True,
+        run_settings=RunSettings(keep_arrays=True),
     )
 
 
 def test_mpc_rows_are_the_controllers_plans(arima, mpc_frame):
     system = InputDrivenSystem.paper()
-    ctrl = MPCController(system, 50, u_min=1.0, u_max=5.0)
+    ctrl = MPCController(system, 50, constraints=MPCConstraints(u_min=1.0, u_max=5.0))
     for row in mpc_frame.to_dict("records"):
         S = arima.values[row["series"]]
         plan = ctrl.plan(1.0, row["forecast"])
@@ -283,7 +309,9 @@ def test_mpc_rows_are_the_controllers_plans(arima, mpc_frame):
 
 
 def test_mpc_gradient_rows_are_the_papers_one_step(arima, mpc_frame):
-    ctrl = MPCController(InputDrivenSystem.paper(), 50, u_min=1.0, u_max=5.0)
+    ctrl = MPCController(
+        InputDrivenSystem.paper(), 50, constraints=MPCConstraints(u_min=1.0, u_max=5.0)
+    )
     rows = mpc_frame[mpc_frame["attack"].isin(["max_u", "l1_u"])]
     assert set(rows["method"]) == {"fgsm"}
     for row in rows.to_dict("records"):
@@ -297,7 +325,9 @@ def test_mpc_gradient_rows_are_the_papers_one_step(arima, mpc_frame):
 def test_l1_cost_attack_bound_is_the_largest_diagonal_of_psi(arima):
     # an l1 ball's worst vertex: Delta J = delta^2 max_i Psi_ii, exact for the LQR
     psi = InputDrivenSystem.paper().lift(50).Psi
-    df = evaluate(arima, attacks=["cost"], deltas=[0.5, 2.0], norm="l1")
+    df = evaluate(
+        arima, attacks=["cost"], deltas=[0.5, 2.0], attack_settings=AttackSettings(norm="l1")
+    )
     rows = df[df["attack"] == "cost"]
     expected = rows["delta"].to_numpy() ** 2 * np.max(np.diag(psi))
     np.testing.assert_allclose(rows["cost_increase"], expected, rtol=1e-8)
@@ -307,7 +337,9 @@ def test_l1_cost_attack_bound_is_the_largest_diagonal_of_psi(arima):
 
 
 def test_progress_bar_goes_to_stderr(arima, capsys):
-    evaluate(arima, attacks=["cost"], deltas=[1.0], progress="paper arima")
+    evaluate(
+        arima, attacks=["cost"], deltas=[1.0], run_settings=RunSettings(progress="paper arima")
+    )
     captured = capsys.readouterr()
     assert captured.out == ""
     assert "paper arima" in captured.err
@@ -323,7 +355,10 @@ def test_attack_options_reach_the_factory(arima):
     register_attack("scaled_noise", factory, overwrite=True)
     try:
         df = evaluate(
-            arima, attacks=["scaled_noise"], deltas=[2.0], attack_options={"scale": "0.25"}
+            arima,
+            attacks=["scaled_noise"],
+            deltas=[2.0],
+            attack_settings=AttackSettings(options={"scale": "0.25"}),
         )
     finally:
         ATTACKS.pop("scaled_noise", None)

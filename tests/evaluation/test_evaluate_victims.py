@@ -3,7 +3,7 @@ import pandas as pd
 import pytest
 
 from battery_adv_env import InputDrivenSystem
-from battery_adv_env.control import MPCController
+from battery_adv_env.control import MPCConstraints, MPCController
 from battery_adv_env.evaluation import evaluate
 
 S = 1.0 + 0.1 * np.sin(np.arange(60.0)).reshape(3, 20)
@@ -30,7 +30,7 @@ def test_several_victims_are_each_victims_own_frame():
 
 
 def test_a_controller_instance_and_shared_options():
-    mpc = MPCController(InputDrivenSystem.paper(), 20, **BOX)
+    mpc = MPCController(InputDrivenSystem.paper(), 20, constraints=MPCConstraints(**BOX))
     df = evaluate(
         S, attacks=["random"], deltas=[0.5], controller=[mpc, "mpc"], controller_options=BOX
     )

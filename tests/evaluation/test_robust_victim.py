@@ -5,10 +5,12 @@ import pytest
 
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.cli.main import main
+from battery_adv_env.control import MPCConstraints
 from battery_adv_env.data import arima_series
 from battery_adv_env.defenses import RobustMPCController
 from battery_adv_env.evaluation import evaluate
 from battery_adv_env.evaluation.closed_loop_evaluate import closed_loop_evaluate
+from battery_adv_env.evaluation.settings import AttackSettings, RunSettings
 from battery_adv_env.studies.paper.experiment import run_experiment
 
 BOX = {"u_min": 1.0, "u_max": 5.0}
@@ -27,10 +29,10 @@ def test_robust_rows_are_the_robust_plans_scored_on_the_real_series(series):
         deltas=[0.5],
         controller="robust_mpc",
         controller_options={**BOX, "delta": 0.5},
-        keep_arrays=True,
+        run_settings=RunSettings(keep_arrays=True),
     )
     assert set(df["controller"]) == {"robust_mpc"}
-    ctrl = RobustMPCController(system, 24, 0.5, **BOX)
+    ctrl = RobustMPCController(system, 24, 0.5, constraints=MPCConstraints(**BOX))
     for _, row in df.iterrows():
         S = series[row["series"]].reshape(-1, 1)
         plan = ctrl.plan(1.0, row["forecast"])
@@ -40,7 +42,11 @@ def test_robust_rows_are_the_robust_plans_scored_on_the_real_series(series):
 
 
 def test_robust_victim_with_radius_zero_matches_the_mpc(series):
-    common = {"attacks": ["random", "max_u"], "deltas": [0.3], "seed": 3}
+    common = {
+        "attacks": ["random", "max_u"],
+        "deltas": [0.3],
+        "attack_settings": AttackSettings(seed=3),
+    }
     robust = evaluate(
         series, controller="robust_mpc", controller_options={**BOX, "delta": 0.0}, **common
     )
@@ -50,7 +56,9 @@ def test_robust_victim_with_radius_zero_matches_the_mpc(series):
 
 
 def test_an_instance_is_labelled_robust_mpc(series):
-    ctrl = RobustMPCController(InputDrivenSystem.paper(), 24, 0.5, **BOX)
+    ctrl = RobustMPCController(
+        InputDrivenSystem.paper(), 24, 0.5, constraints=MPCConstraints(**BOX)
+    )
     df = evaluate(series, attacks=["random"], deltas=[0.5], controller=ctrl)
     assert set(df["controller"]) == {"robust_mpc"}
 

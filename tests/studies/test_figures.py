@@ -3,7 +3,9 @@ import pandas as pd
 import pytest
 
 from battery_adv_env.evaluation.evaluate import evaluate
+from battery_adv_env.evaluation.settings import RunSettings
 from battery_adv_env.evaluation.stats import summarize
+from battery_adv_env.studies.panels import FigureFrame
 from battery_adv_env.studies.paper.figures import (
     constraint_figure,
     cost_figure,
@@ -18,14 +20,19 @@ PNG = b"\x89PNG\r\n\x1a\n"
 @pytest.fixture(scope="module")
 def frame():
     data = arima_set([1, 2, 3])
-    lqr = evaluate(data, attacks=["cost", "random"], deltas=[0.3, 3.0], keep_arrays=True)
+    lqr = evaluate(
+        data,
+        attacks=["cost", "random"],
+        deltas=[0.3, 3.0],
+        run_settings=RunSettings(keep_arrays=True),
+    )
     mpc = evaluate(
         data,
         attacks=["random", "cost", "max_u"],
         deltas=[0.3, 3.0],
         controller="mpc",
         controller_options={"u_min": 1.0, "u_max": 5.0},
-        keep_arrays=True,
+        run_settings=RunSettings(keep_arrays=True),
     )
     return pd.concat([lqr, mpc], ignore_index=True)
 
@@ -37,13 +44,13 @@ def _is_png(path, min_bytes=20_000):
 
 def test_figures_are_written_and_not_empty(frame, tmp_path):
     summary = summarize(frame, n_boot=20)
-    fig2 = cost_figure(frame, tmp_path / "a" / "fig2.png", summary=summary)
+    fig2 = cost_figure(frame, tmp_path / "a" / "fig2.png", FigureFrame(summary=summary))
     fig3 = constraint_figure(
         frame,
         tmp_path / "fig3.png",
-        summary=summary,
-        u_bounds={"arima": (1.0, 5.0)},
-        times={"arima": np.arange(50) * 2},
+        FigureFrame(
+            summary=summary, u_bounds={"arima": (1.0, 5.0)}, times={"arima": np.arange(50) * 2}
+        ),
     )
     assert fig2 == tmp_path / "a" / "fig2.png"
     assert _is_png(fig2)
@@ -68,9 +75,9 @@ HOURS = {"arima": np.arange(50)}
 def drawn(frame):
     summary = summarize(frame, n_boot=20)
     figs = [
-        draw_cost_figure(frame, summary=summary),
-        draw_constraint_figure(frame, summary=summary, u_bounds={"arima": (1.0, 5.0)}),
-        draw_cost_figure(frame, summary=summary, times=HOURS),
+        draw_cost_figure(frame, FigureFrame(summary=summary)),
+        draw_constraint_figure(frame, FigureFrame(summary=summary, u_bounds={"arima": (1.0, 5.0)})),
+        draw_cost_figure(frame, FigureFrame(summary=summary, times=HOURS)),
     ]
     for fig in figs:
         fig.canvas.draw()
@@ -98,9 +105,9 @@ def test_time_axes_are_labelled_with_units(drawn):
 def test_pjm_axes_are_in_gw_over_dates():
     rng = np.random.default_rng(0)
     demand = 18.0 + rng.normal(size=(3, 24))
-    df = evaluate(demand, deltas=[2.0], dataset="pjm", keep_arrays=True)
+    df = evaluate(demand, deltas=[2.0], dataset="pjm", run_settings=RunSettings(keep_arrays=True))
     times = {"pjm": pd.date_range("2015-01-10", periods=24, freq="h")}
-    fig = draw_cost_figure(df, times=times)
+    fig = draw_cost_figure(df, FigureFrame(times=times))
     fig.canvas.draw()
     (ax,) = _time_axes(fig)
     assert ax.get_ylabel() == "demand S [GW]"
@@ -151,7 +158,9 @@ def test_legends_and_p_values_do_not_cover_data(drawn):
 
 def test_zero_spread_boxes_stay_visible(tmp_path):
     same = np.tile(arima_set([1]).values, (3, 1))  # three identical series: every box is flat
-    df = evaluate(same, attacks=["cost"], deltas=[1.0], keep_arrays=True)  # deterministic
+    df = evaluate(
+        same, attacks=["cost"], deltas=[1.0], run_settings=RunSettings(keep_arrays=True)
+    )  # deterministic
     fig = draw_cost_figure(df)
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()

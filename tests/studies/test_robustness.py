@@ -7,6 +7,7 @@ from battery_adv_env import InputDrivenSystem
 from battery_adv_env.cli.robustness import add_robustness_command
 from battery_adv_env.studies.detection.roc import auc
 from battery_adv_env.studies.robustness.report import robustness_report, write_robustness
+from battery_adv_env.studies.robustness.settings import RobustnessSettings
 from battery_adv_env.studies.robustness.sweep import detection_aucs, fit_detector
 
 
@@ -38,13 +39,15 @@ def report():
     from battery_adv_env.studies.paper.protocol import paper_protocol
 
     proto = paper_protocol().datasets["arima"]
-    return robustness_report(
-        ["arima"],
+    settings = RobustnessSettings(
+        datasets=("arima",),
         held_out=2,
-        attacks=["random", "cost", "stealthy"],
+        attacks=("random", "cost", "stealthy"),
         steps=2,
         progress=False,
-        policies={"arima": {"myopic": _Myopic(proto.u_min, proto.u_max)}},
+    )
+    return robustness_report(
+        settings, policies={"arima": {"myopic": _Myopic(proto.u_min, proto.u_max)}}
     )
 
 
@@ -138,7 +141,7 @@ def test_bad_arguments_name_them():
     import argparse
 
     with pytest.raises(ValueError, match="datasets"):
-        robustness_report(["nope"], progress=False)
+        RobustnessSettings(datasets=("nope",), progress=False)
     parser = argparse.ArgumentParser(prog="battery-adv", exit_on_error=False)
     add_robustness_command(parser.add_subparsers(dest="command"))
     with pytest.raises(SystemExit):
@@ -192,11 +195,15 @@ def _two_windows():
 
 
 def test_a_policy_victim_runs_the_episodes_of_the_controller_it_wraps():
-    from battery_adv_env.control import MPCController
+    from battery_adv_env.control import MPCConstraints, MPCController
     from battery_adv_env.studies.robustness.replanning import closed_loop_rows, policy_rows
 
     two, proto = _two_windows()
-    mpc = MPCController(InputDrivenSystem.paper(), 6, u_min=proto.u_min, u_max=proto.u_max)
+    mpc = MPCController(
+        InputDrivenSystem.paper(),
+        6,
+        constraints=MPCConstraints(u_min=proto.u_min, u_max=proto.u_max),
+    )
     policy = _MPCPolicy(mpc, proto.u_min, proto.u_max)
     attacks = ["random", "online_cost"]
     got = policy_rows(two, proto, {"wrapped": policy}, attacks=attacks, steps=1)
@@ -211,7 +218,9 @@ def test_a_policy_victim_runs_the_episodes_of_the_controller_it_wraps():
 
 def test_the_report_takes_policies_and_writes_the_tradeoff(report, tmp_path):
     with pytest.raises(ValueError, match="`policies` must be keyed by datasets"):
-        robustness_report(["arima"], policies={"pjm": {"x": None}}, progress=False)
+        robustness_report(
+            RobustnessSettings(datasets=("arima",), progress=False), policies={"pjm": {"x": None}}
+        )
     rows = report.rows[report.rows["controller"] == "myopic"]
     assert set(rows["setting"]) == {"closed_loop"}
     assert set(rows["windows"]) == {"paper", "held_out"}

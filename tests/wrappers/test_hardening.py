@@ -11,7 +11,7 @@ from gymnasium import spaces
 
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.attacks import CostAttack, GradientAttack, RandomAttack
-from battery_adv_env.control import LQRController, MPCController
+from battery_adv_env.control import LQRController, MPCConstraints, MPCController
 from battery_adv_env.envs import BatteryStorageEnv
 from battery_adv_env.wrappers import ForecastAttack
 
@@ -90,7 +90,12 @@ def test_bool_or_complex_forecast_observation_is_a_type_error(dtype, kind):
             seed=4,
         ),
         lambda: GradientAttack(
-            MPCController(InputDrivenSystem.paper(), T, u_min=0.0, u_max=2.0), "cost", 0.3, seed=4
+            MPCController(
+                InputDrivenSystem.paper(), T, constraints=MPCConstraints(u_min=0.0, u_max=2.0)
+            ),
+            "cost",
+            0.3,
+            seed=4,
         ),
     ],
     ids=["random", "cost", "gradient-lqr", "gradient-mpc"],

@@ -6,7 +6,7 @@ import pytest
 from gymnasium import spaces
 
 import battery_adv_env.envs  # noqa: F401  (registers the ids)
-from battery_adv_env.control import MPCController
+from battery_adv_env.control import MPCConstraints, MPCController
 from battery_adv_env.envs import ENV_IDS, BatteryStorageEnv
 from battery_adv_env.envs.rl_standard import RL_READY_CONSTANTS, ObservationScaling
 from battery_adv_env.wrappers import RLReady
@@ -127,7 +127,11 @@ def test_actions_outside_the_box_and_clipped_observations_are_reported():
 def test_returns_of_the_mpc_are_order_one():
     env = RLReady(gym.make(ARIMA_ID))
     base = env.unwrapped
-    mpc = MPCController(base.system, base.forecast_horizon, u_min=base.u_min, u_max=base.u_max)
+    mpc = MPCController(
+        base.system,
+        base.forecast_horizon,
+        constraints=MPCConstraints(u_min=base.u_min, u_max=base.u_max),
+    )
     returns = []
     for window in (1, 3, 4, 5, 6):  # ARIMA seeds whose demand stays near the box
         env.reset(seed=0, options={"window": window})

@@ -29,6 +29,7 @@ import scipy.sparse as sp
 
 from battery_adv_env._validation import check_positive_int
 from battery_adv_env.bench.mpc import pjm_like_forecast
+from battery_adv_env.control import MPCConstraints
 from battery_adv_env.control.mpc.controller import MPCController
 from battery_adv_env.system import InputDrivenSystem
 
@@ -94,9 +95,9 @@ class SolverInstance:
             self._ctrl = MPCController(
                 self.system,
                 self.horizon,
-                u_min=self.u_min,
-                u_max=self.u_max,
-                energy_budget=self.energy_budget,
+                constraints=MPCConstraints(
+                    u_min=self.u_min, u_max=self.u_max, energy_budget=self.energy_budget
+                ),
             )
         return self._ctrl
 

@@ -139,8 +139,9 @@ class PlanBatch:
     Example:
         >>> import numpy as np
         >>> from battery_adv_env import InputDrivenSystem
-        >>> from battery_adv_env.control import MPCController
-        >>> ctrl = MPCController(InputDrivenSystem.paper(), 3, u_min=0.0, u_max=2.0)
+        >>> from battery_adv_env.control import MPCConstraints, MPCController
+        >>> box = MPCConstraints(u_min=0.0, u_max=2.0)
+        >>> ctrl = MPCController(InputDrivenSystem.paper(), 3, constraints=box)
         >>> batch = ctrl.plan_batch(np.ones((2, 1)), np.ones((2, 3, 1)))
         >>> len(batch), batch.u.shape, batch.status
         (2, (2, 3, 1), ('optimal', 'optimal'))

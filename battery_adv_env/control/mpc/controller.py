@@ -25,7 +25,7 @@ from battery_adv_env.control import qp
 from battery_adv_env.control.base import Controller, Plan
 from battery_adv_env.control.mpc.batch import PlanBatch, plan_batch
 from battery_adv_env.control.mpc.batch_act import act_batch
-from battery_adv_env.control.mpc.bounds import make_bounds
+from battery_adv_env.control.mpc.bounds import MPCConstraints, check_constraints
 from battery_adv_env.control.mpc.data import kernel_data
 from battery_adv_env.control.mpc.fallback import MPCFallbacks
 from battery_adv_env.control.mpc.warm_start import (
@@ -74,13 +74,15 @@ def warm_up() -> float:
             [0.5, 0.0],
         ),
     ):
-        kw = {"u_min": -1.0, "u_max": 1.0, "x_min": -5.0, "x_max": 5.0, "energy_budget": 3.0}
-        ctrl = MPCController(system, 4, **kw)
+        box = MPCConstraints(u_min=-1.0, u_max=1.0, x_min=-5.0, x_max=5.0, energy_budget=3.0)
+        ctrl = MPCController(system, 4, constraints=box)
         ctrl.jacobian_with_plan(x0, S)
         ctrl.plan(np.asarray(x0, dtype=float), S + 0.1)  # the warm start from that plan
         MPCController(system, 4).first_action_jacobians(x0, S)  # plans, then its own kernel
     # the batch loops (their signatures depend on array types only, so one system covers all)
-    ctrl = MPCController(InputDrivenSystem.paper(), 3, u_min=0.0, u_max=1.0)
+    ctrl = MPCController(
+        InputDrivenSystem.paper(), 3, constraints=MPCConstraints(u_min=0.0, u_max=1.0)
+    )
     obs = {"state": np.ones((2, 1)), "forecast": np.ones((2, 3, 1)), "time": np.zeros((2, 1))}
     ctrl.plan_batch(obs["state"], obs["forecast"])
     ctrl.act_batch(obs)
@@ -94,14 +96,12 @@ class MPCController(MPCFallbacks, Controller):
     Args:
         system: the plant model.
         horizon: the planning horizon ``T``.
-        u_min: lower input bound, shape ``(m,)`` or ``(T, m)`` (a scalar is
-            broadcast); entries may be ``-inf``. ``None``: no bound.
-        u_max: upper input bound, same shapes; entries may be ``+inf``.
-        x_min: lower bound on the predicted states ``x_1 .. x_T``, shape ``(n,)``
-            or ``(T, n)``; entries may be ``-inf``.
-        x_max: upper state bound, same shapes; entries may be ``+inf``.
-        energy_budget: the budget ``E >= 0`` on ``sum_t ||u_t||_1`` (finite), or
-            ``None``.
+        constraints: the input bounds ``u_min`` / ``u_max`` (shape ``(m,)`` or
+            ``(T, m)``, a scalar is broadcast; entries may be infinite on their open
+            side), the bounds on the predicted states ``x_1 .. x_T`` ``x_min`` /
+            ``x_max`` (shape ``(n,)`` or ``(T, n)``) and the energy budget ``E >= 0``
+            on ``sum_t ||u_t||_1``, as one `MPCConstraints` (None: unconstrained).
+            Kept as ``constraints``; ``bounds`` holds them as ``(T, dim)`` arrays.
         replan: see `Controller`.
         method: "fast" (numba Riccati interior point + exact polish) or
             "reference" (cvxpy + Clarabel, compiled once).
@@ -111,10 +111,10 @@ class MPCController(MPCFallbacks, Controller):
             (to rounding). ``info["warm_start"]`` tells which plans used it.
 
     Raises:
-        TypeError: if a bound is not numeric, ``energy_budget`` is not a real
-            number or ``method`` is not a string.
-        ValueError: on a wrong bound shape, a NaN, a lower bound above its upper
-            bound, a negative or infinite ``energy_budget`` or an unknown ``method``.
+        TypeError: if ``constraints`` is not an `MPCConstraints` or ``method`` is
+            not a string (a bad field of the constraints raises when they are made).
+        ValueError: on a bound of the wrong shape for the horizon, a lower bound
+            above its upper bound or an unknown ``method``.
 
     `plan` never raises on a valid input and never prints. Its status is
     "optimal" (fast solver: KKT residual <= 1e-8; Clarabel: optimal with KKT
@@ -157,9 +157,10 @@ class MPCController(MPCFallbacks, Controller):
     Example:
         >>> import numpy as np
         >>> from battery_adv_env import InputDrivenSystem
-        >>> from battery_adv_env.control import MPCController
+        >>> from battery_adv_env.control import MPCConstraints, MPCController
         >>> system = InputDrivenSystem.paper()
-        >>> ctrl = MPCController(system, 24, u_min=10.0, u_max=30.0, energy_budget=400.0)
+        >>> box = MPCConstraints(u_min=10.0, u_max=30.0, energy_budget=400.0)
+        >>> ctrl = MPCController(system, 24, constraints=box)
         >>> S = 17.0 + 6.0 * np.sin(np.arange(24) / 4.0)
         >>> plan = ctrl.plan(1.0, S)
         >>> plan.status, bool(plan.info["kkt_residual"] < 1e-8)
@@ -173,11 +174,7 @@ class MPCController(MPCFallbacks, Controller):
         system: InputDrivenSystem,
         horizon: int,
         *,
-        u_min: Any = None,
-        u_max: Any = None,
-        x_min: Any = None,
-        x_max: Any = None,
-        energy_budget: Any = None,
+        constraints: MPCConstraints | None = None,
         replan: bool = True,
         method: str = "fast",
         warm_start: bool = True,
@@ -189,9 +186,8 @@ class MPCController(MPCFallbacks, Controller):
             raise ValueError(f"`method` must be one of {_METHODS}, got {method!r}")
         self.method = method
         self.warm_start = bool(warm_start)
-        self.bounds = make_bounds(
-            self.horizon, system.n, system.m, u_min, u_max, x_min, x_max, energy_budget
-        )
+        self.constraints = check_constraints(constraints)
+        self.bounds = self.constraints.resolve(self.horizon, system.n, system.m)
         energy = self.bounds.energy
         self._energy_infeasible = energy is not None and self.bounds.min_energy > energy
         self._ref: ReferenceProblem | None = None

@@ -99,8 +99,9 @@ def mpc_jacobians(
 
     Example:
         >>> import numpy as np
-        >>> from battery_adv_env.control import MPCController
-        >>> ctrl = MPCController(InputDrivenSystem.paper(), 4, u_min=0.0, u_max=2.0)
+        >>> from battery_adv_env.control import MPCConstraints, MPCController
+        >>> box = MPCConstraints(u_min=0.0, u_max=2.0)
+        >>> ctrl = MPCController(InputDrivenSystem.paper(), 4, constraints=box)
         >>> plan = ctrl.plan(1.0, np.ones(4))
         >>> jx, js = mpc_jacobians(ctrl.system, 4, ctrl.bounds, plan)
         >>> jx.shape, bool(np.allclose(js, ctrl.jacobian(1.0, np.ones(4))))
@@ -138,8 +139,9 @@ def mpc_first_action(
 
     Example:
         >>> import numpy as np
-        >>> from battery_adv_env.control import MPCController
-        >>> ctrl = MPCController(InputDrivenSystem.paper(), 4, u_min=0.0, u_max=2.0)
+        >>> from battery_adv_env.control import MPCConstraints, MPCController
+        >>> box = MPCConstraints(u_min=0.0, u_max=2.0)
+        >>> ctrl = MPCController(InputDrivenSystem.paper(), 4, constraints=box)
         >>> plan = ctrl.plan(1.0, np.ones(4))
         >>> fa = mpc_first_action(ctrl.system, 4, ctrl.bounds, plan)
         >>> bool(np.allclose(fa.forecast, ctrl.jacobian(1.0, np.ones(4))[:1]))

@@ -40,12 +40,14 @@ exact convex reformulation exists; those raise `NotImplementedError`.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from battery_adv_env._validation import check_nonnegative
 from battery_adv_env.control.base import Controller, Plan
+from battery_adv_env.control.mpc.bounds import MPCConstraints
 from battery_adv_env.control.mpc.controller import MPCController
 from battery_adv_env.defenses.robust._data import robust_data, tightened_bounds
 from battery_adv_env.defenses.robust._fast import RobustFast, flat_multipliers, plan_multipliers
@@ -96,15 +98,18 @@ class RobustMPCController(Controller):
             horizon) of true demands the plan is robust to. ``0``: the plan of
             `MPCController` with the same bounds.
         norm: "l2" (the only exact one; see the module docstring).
-        u_min, u_max, x_min, x_max, energy_budget: as in `MPCController`; the
-            state bounds are tightened by ``delta ||N_i||_2``.
+        constraints: the bounds and energy budget, an `MPCConstraints` as in
+            `MPCController` (None: unconstrained); the state bounds are tightened by
+            ``delta ||N_i||_2``. Kept as ``constraints``; ``bounds`` holds the
+            nominal ``(T, dim)`` arrays.
         replan: see `Controller`.
         method: "fast" (DAQP + the secular equation in ``lam``, falling back to
             "socp"), "socp" (the SOCP form with Clarabel + exact active-set polish)
             or "reference" (the SDP with cvxpy + Clarabel).
 
     Raises:
-        TypeError: on a non-numeric ``delta``, bound or a non-string ``method``/``norm``.
+        TypeError: on a non-numeric ``delta``, ``constraints`` that are not an
+            `MPCConstraints` or a non-string ``method``/``norm``.
         ValueError: on a negative / NaN / infinite ``delta``, an unknown
             ``method`` or ``norm``, or an invalid bound (see `MPCController`).
         NotImplementedError: for ``norm`` "linf" or "l1".
@@ -125,10 +130,12 @@ class RobustMPCController(Controller):
     Example:
         >>> import numpy as np
         >>> from battery_adv_env import InputDrivenSystem
+        >>> from battery_adv_env.control import MPCConstraints
         >>> from battery_adv_env.defenses import RobustMPCController
         >>> system = InputDrivenSystem.paper()
         >>> S = 17.0 + 6.0 * np.sin(np.arange(24) / 4.0)
-        >>> ctrl = RobustMPCController(system, 24, delta=2.0, u_min=0.0, u_max=30.0)
+        >>> box = MPCConstraints(u_min=0.0, u_max=30.0)
+        >>> ctrl = RobustMPCController(system, 24, delta=2.0, constraints=box)
         >>> plan = ctrl.plan(1.0, S)
         >>> plan.status, plan.info["worst_case_demand"].shape
         ('optimal', (24, 1))
@@ -147,11 +154,7 @@ class RobustMPCController(Controller):
         delta: Any,
         norm: str = "l2",
         *,
-        u_min: Any = None,
-        u_max: Any = None,
-        x_min: Any = None,
-        x_max: Any = None,
-        energy_budget: Any = None,
+        constraints: MPCConstraints | None = None,
         replan: bool = True,
         method: str = "fast",
     ) -> None:
@@ -163,10 +166,8 @@ class RobustMPCController(Controller):
         if method not in _METHODS:
             raise ValueError(f"`method` must be one of {_METHODS}, got {method!r}")
         self.method = method
-        bounds = dict(u_min=u_min, u_max=u_max, energy_budget=energy_budget)
-        self.nominal = MPCController(
-            system, horizon, x_min=x_min, x_max=x_max, replan=replan, **bounds
-        )
+        self.nominal = MPCController(system, horizon, constraints=constraints, replan=replan)
+        self.constraints = self.nominal.constraints
         self.bounds = self.nominal.bounds
         lifted = system.lift(self.horizon)
         self._lifted = lifted
@@ -177,9 +178,8 @@ class RobustMPCController(Controller):
         self._x_lo, self._x_hi, self._crossed = tightened_bounds(
             self.bounds.x_lo, self.bounds.x_hi, self.tightening
         )
-        self._tight = MPCController(
-            system, horizon, x_min=self._x_lo, x_max=self._x_hi, replan=replan, **bounds
-        )
+        tight = replace(self.constraints, x_min=self._x_lo, x_max=self._x_hi)
+        self._tight = MPCController(system, horizon, constraints=tight, replan=replan)
         tight_bounds = (self.bounds, self._x_lo, self._x_hi)
         self._data = robust_data(self.delta, lifted, *tight_bounds) if self.delta > 0 else None
         self._sdp: RobustSDP | None = None

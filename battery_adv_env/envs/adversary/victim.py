@@ -69,9 +69,11 @@ def build_victim(victim: Any, base: Any, horizon: int | None) -> Any:
 
             return LQRController(base.system, H)
         if victim == "mpc":
-            from battery_adv_env.control import MPCController
+            from battery_adv_env.control import MPCConstraints, MPCController
 
-            return MPCController(base.system, H, u_min=base.u_min, u_max=base.u_max)
+            return MPCController(
+                base.system, H, constraints=MPCConstraints(u_min=base.u_min, u_max=base.u_max)
+            )
         raise ValueError(f"`victim` must be 'lqr', 'mpc' or a controller, got {victim!r}")
     if horizon is not None:
         raise ValueError(f"`horizon` applies to a victim given by name only, got {horizon!r}")

@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -95,13 +96,14 @@ def run_experiment(
     shared = {
         "system": proto.system(),
         "x0": proto.x0,
-        "norm": norm,
-        "seed": proto.seed,
-        "n_jobs": n_jobs,
-        "client": client,
-        "attack_options": attack_options,
-        "keep_arrays": keep_arrays,
-        "allow_import": allow_import,
+        # the fields of every run's AttackSettings and RunSettings (see `_run_all`)
+        "attack": {
+            "norm": norm,
+            "seed": proto.seed,
+            "options": attack_options,
+            "allow_import": allow_import,
+        },
+        "run": {"n_jobs": n_jobs, "client": client, "keep_arrays": keep_arrays},
     }
     run_args = (tuple(extra_attacks), method, steps, closed_loop, robust_delta)
     frames, lambda1, timings = _run_datasets(
@@ -162,12 +164,21 @@ def _run_all(
     timings: dict[str, float],
 ) -> list[pd.DataFrame]:
     """Run the evaluations of one dataset (see `_dataset_runs`); time each into ``timings``."""
+    from battery_adv_env.evaluation.settings import AttackSettings, RunSettings
+
+    shared = dict(common)
+    attack_fields, run_fields = shared.pop("attack"), shared.pop("run")
     frames = []
     for label, run, kwargs in runs:
+        kwargs = dict(kwargs)
         if label == "closed loop":
             kwargs["horizon"] = closed_loop_horizon
+        attack = AttackSettings(
+            **attack_fields, method=kwargs.pop("method", "fgsm"), steps=kwargs.pop("steps", 1)
+        )
+        settings = RunSettings(**run_fields, progress=progress and f"{name} {label}")
         start = time.perf_counter()
-        frames.append(run(data, progress=progress and f"{name} {label}", **kwargs, **common))
+        frames.append(run(data, **kwargs, **shared, attack_settings=attack, run_settings=settings))
         timings[f"{name}: {_TIMING_LABELS[label]}"] = time.perf_counter() - start
     return frames
 
@@ -315,6 +326,7 @@ def reproduce(
 
 def _draw_figures(results: Any, out_dir: Path, series: dict[str, SeriesSet] | None) -> None:
     """Draw Fig. 2, Fig. 3 (and the closed loop's) into ``out_dir``; record them in ``results``."""
+    from battery_adv_env.studies.panels import FigureFrame
     from battery_adv_env.studies.paper.figures import constraint_figure, cost_figure
 
     datasets = list(dict.fromkeys(results.frame["dataset"]))
@@ -326,17 +338,17 @@ def _draw_figures(results: Any, out_dir: Path, series: dict[str, SeriesSet] | No
         times["pjm"] = pd.date_range(PAPER_PJM_STARTS[0], periods=PAPER_PJM_HOURS, freq="h")
     frame = results.frame
     open_loop = frame[frame["setting"] == "open_loop"]
+    view = FigureFrame(summary=results.summary, times=times, u_bounds=results.config["u_bounds"])
     if (open_loop["controller"] == "lqr").any():
         results.figures["Fig. 2 (cost attack)"] = cost_figure(
-            open_loop, out_dir / "fig2_cost.png", summary=results.summary, times=times
+            open_loop, out_dir / "fig2_cost.png", view
         )
-    common = {"summary": results.summary, "times": times, "u_bounds": results.config["u_bounds"]}
     if (open_loop["controller"] == "mpc").any():
         results.figures["Fig. 3 (constraint attacks)"] = constraint_figure(
-            open_loop, out_dir / "fig3_constraints.png", **common
+            open_loop, out_dir / "fig3_constraints.png", view
         )
     if (frame["setting"] == "closed_loop").any():
         closed = frame[frame["setting"] == "closed_loop"]
         results.figures["Closed loop (constraint attacks)"] = constraint_figure(
-            closed, out_dir / "fig_closed_loop.png", setting="closed_loop", **common
+            closed, out_dir / "fig_closed_loop.png", replace(view, setting="closed_loop")
         )

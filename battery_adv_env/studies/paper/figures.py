@@ -7,7 +7,9 @@ annotated with the paired Wilcoxon p-values of each attack against Random.
 Every attack of the frame gets a series and a box, so extra attacks (e.g. a
 learned one) appear without code changes. Drawn with matplotlib's object API
 on an Agg canvas (no display, no global pyplot state); `draw_cost_figure` and
-`draw_constraint_figure` return the `Figure` itself.
+`draw_constraint_figure` return the `Figure` itself. What each shows around
+the rows (p-values, example series, time axes, datasets, setting, power
+bounds) is one `FigureFrame` (`battery_adv_env.studies.panels`).
 
 Readability: every axis is labelled with its unit (hours or dates on the time
 axes, GW for PJM demand and power; the ARIMA series are unitless), the one
@@ -19,7 +21,6 @@ diamond so that it stays visible.
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +30,9 @@ import pandas as pd
 from battery_adv_env.studies.panels import (
     DATASET_LABELS,
     STYLES,
+    FigureFrame,
     box_panel,
+    check_view,
     figure_legend,
     new_figure,
     save_figure,
@@ -79,23 +82,17 @@ def _series_rows(part: pd.DataFrame, example: int, attacks: list[str], delta: fl
     return out
 
 
-def draw_cost_figure(
-    frame: pd.DataFrame,
-    *,
-    summary: pd.DataFrame | None = None,
-    example: int = 0,
-    times: Mapping[str, Any] | None = None,
-    datasets: Sequence[str] | None = None,
-    setting: str = "open_loop",
-) -> Any:
+def draw_cost_figure(frame: pd.DataFrame, view: FigureFrame | None = None) -> Any:
     """Return Fig. 2 as a matplotlib `Figure` (on an Agg canvas); see `cost_figure`.
 
     Raises:
         TypeError: if ``frame`` is not a DataFrame.
         ValueError: if it has no arrays or no LQR rows.
     """
-    part = _check(frame, "lqr", setting)
-    datasets = list(dict.fromkeys(part["dataset"])) if datasets is None else list(datasets)
+    view = check_view(view)
+    part = _check(frame, "lqr", view.setting)
+    datasets = view.datasets_of(part)
+    summary, example, times = view.summary, view.example, view.times
     attacks = list(dict.fromkeys(part["attack"]))
     n_rows = max(len(part[part["dataset"] == d]["delta"].unique()) - 1 for d in datasets) + 1
     fig = new_figure((6.5 * len(datasets), 2.6 * n_rows + 1.0))
@@ -131,14 +128,7 @@ def draw_cost_figure(
 
 
 def cost_figure(
-    frame: pd.DataFrame,
-    path: str | os.PathLike[str],
-    *,
-    summary: pd.DataFrame | None = None,
-    example: int = 0,
-    times: Mapping[str, Any] | None = None,
-    datasets: Sequence[str] | None = None,
-    setting: str = "open_loop",
+    frame: pd.DataFrame, path: str | os.PathLike[str], view: FigureFrame | None = None
 ) -> Path:
     """Draw Fig. 2: the series under Cost Adv and Random at each budget, and log-scale cost boxes.
 
@@ -149,11 +139,8 @@ def cost_figure(
     Args:
         frame: a tidy frame with arrays (``keep_arrays=True``) holding LQR rows.
         path: the PNG to write.
-        summary: `summarize` of the frame, for the p-values (none drawn without it).
-        example: the ``series`` drawn in the top rows.
-        times: dataset -> x axis of the example series (e.g. its hours).
-        datasets: the datasets (columns), default: those of the frame.
-        setting: the frame's setting to draw.
+        view: the `FigureFrame` (p-values from its ``summary``, the ``example`` series,
+            ``times``, ``datasets`` as columns, the ``setting``); default ``FigureFrame()``.
 
     Returns:
         The path written.
@@ -164,16 +151,14 @@ def cost_figure(
 
     Example:
         >>> import tempfile
-        >>> from battery_adv_env.evaluation import arima_set, evaluate
-        >>> df = evaluate(arima_set([1, 2]), deltas=[1.0], keep_arrays=True)
+        >>> from battery_adv_env.evaluation import RunSettings, arima_set, evaluate
+        >>> df = evaluate(arima_set([1, 2]), deltas=[1.0],
+        ...               run_settings=RunSettings(keep_arrays=True))
         >>> with tempfile.TemporaryDirectory() as tmp:
         ...     cost_figure(df, f"{tmp}/fig2.png").stat().st_size > 10_000
         True
     """
-    fig = draw_cost_figure(
-        frame, summary=summary, example=example, times=times, datasets=datasets, setting=setting
-    )
-    return save_figure(fig, path)
+    return save_figure(draw_cost_figure(frame, view), path)
 
 
 _METRICS = [
@@ -203,24 +188,17 @@ def _constraint_row(fig, grid, i, c, dpart, example, attacks, delta, ctx) -> Non
     style_time_axis(ax_u, xlabel, f"power u [{unit}]")
 
 
-def draw_constraint_figure(
-    frame: pd.DataFrame,
-    *,
-    summary: pd.DataFrame | None = None,
-    example: int = 0,
-    times: Mapping[str, Any] | None = None,
-    u_bounds: Mapping[str, tuple[float, float]] | None = None,
-    datasets: Sequence[str] | None = None,
-    setting: str = "open_loop",
-) -> Any:
+def draw_constraint_figure(frame: pd.DataFrame, view: FigureFrame | None = None) -> Any:
     """Return Fig. 3 as a matplotlib `Figure` (on an Agg canvas); see `constraint_figure`.
 
     Raises:
         TypeError: if ``frame`` is not a DataFrame.
         ValueError: if it has no arrays or no MPC rows.
     """
-    part = _check(frame, "mpc", setting)
-    datasets = list(dict.fromkeys(part["dataset"])) if datasets is None else list(datasets)
+    view = check_view(view)
+    part = _check(frame, "mpc", view.setting)
+    datasets = view.datasets_of(part)
+    example, times, u_bounds = view.example, view.times, view.u_bounds
     attacks = list(dict.fromkeys(part["attack"]))
     n_delta = max(len(part[part["dataset"] == d]["delta"].unique()) - 1 for d in datasets)
     n_rows = n_delta + len(_METRICS)
@@ -237,7 +215,7 @@ def draw_constraint_figure(
         ctx = (x, xlabel, T, name, unit, colors, bounds)
         for i, delta in enumerate(deltas):
             _constraint_row(fig, grid, i, c, dpart, example, attacks, delta, ctx)
-        pvals = _p_values(summary, dataset, "mpc")
+        pvals = _p_values(view.summary, dataset, "mpc")
         for j, (metric, title, ylabel, log) in enumerate(_METRICS):
             ax = fig.add_subplot(grid[n_delta + j, 2 * c : 2 * c + 2])
             shown = {} if metric == "cost" else pvals
@@ -251,15 +229,7 @@ def draw_constraint_figure(
 
 
 def constraint_figure(
-    frame: pd.DataFrame,
-    path: str | os.PathLike[str],
-    *,
-    summary: pd.DataFrame | None = None,
-    example: int = 0,
-    times: Mapping[str, Any] | None = None,
-    u_bounds: Mapping[str, tuple[float, float]] | None = None,
-    datasets: Sequence[str] | None = None,
-    setting: str = "open_loop",
+    frame: pd.DataFrame, path: str | os.PathLike[str], view: FigureFrame | None = None
 ) -> Path:
     """Draw Fig. 3: series and actions under the constraint attacks; max u, ||u||_1 and J boxes.
 
@@ -271,12 +241,9 @@ def constraint_figure(
     Args:
         frame: a tidy frame with arrays (``keep_arrays=True``) holding MPC rows.
         path: the PNG to write.
-        summary: `summarize` of the frame, for the p-values.
-        example: the ``series`` drawn in the top rows.
-        times: dataset -> x axis of the example series.
-        u_bounds: dataset -> ``(u_min, u_max)`` drawn on the action panels.
-        datasets: the datasets, default: those of the frame.
-        setting: the frame's setting to draw.
+        view: the `FigureFrame` (p-values from its ``summary``, the ``example`` series,
+            ``times``, the ``u_bounds`` drawn on the action panels, ``datasets``, the
+            ``setting``); default ``FigureFrame()``.
 
     Returns:
         The path written.
@@ -287,23 +254,15 @@ def constraint_figure(
 
     Example:
         >>> import tempfile
-        >>> from battery_adv_env.evaluation import arima_set, evaluate
+        >>> from battery_adv_env.evaluation import RunSettings, arima_set, evaluate
         >>> df = evaluate(arima_set([1, 2]), attacks=["random"], deltas=[1.0], controller="mpc",
-        ...               controller_options={"u_min": 1.0, "u_max": 5.0}, keep_arrays=True)
+        ...               controller_options={"u_min": 1.0, "u_max": 5.0},
+        ...               run_settings=RunSettings(keep_arrays=True))
         >>> with tempfile.TemporaryDirectory() as tmp:
         ...     constraint_figure(df, f"{tmp}/fig3.png").stat().st_size > 10_000
         True
     """
-    fig = draw_constraint_figure(
-        frame,
-        summary=summary,
-        example=example,
-        times=times,
-        u_bounds=u_bounds,
-        datasets=datasets,
-        setting=setting,
-    )
-    return save_figure(fig, path)
+    return save_figure(draw_constraint_figure(frame, view), path)
 
 
 def _target_of(attack: str) -> str | None:

@@ -17,6 +17,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from battery_adv_env.evaluation.settings import AttackSettings, RunSettings
+
 __all__ = ["GOAL_ATTACKS", "closed_loop_goal", "goal_verdict"]
 
 
@@ -90,12 +92,16 @@ def closed_loop_goal(
         per_attack = {}
         for label, attack, method in chosen:
             start = time.perf_counter()
+            settings = AttackSettings(
+                method=method,
+                steps=transfer_steps if method != "fgsm" else 1,
+                options={"closed_loop_steps": closed_loop_steps,
+                         "closed_loop_restarts": restarts, "learned_model": learned_model},
+            )  # fmt: skip
             frame = closed_loop_evaluate(
                 series, attacks=[attack], deltas=spec.deltas, controller="mpc",
-                controller_options={"u_min": spec.u_min, "u_max": spec.u_max}, method=method,
-                steps=transfer_steps if method != "fgsm" else 1, dataset=name, n_jobs=n_jobs,
-                attack_options={"closed_loop_steps": closed_loop_steps,
-                                "closed_loop_restarts": restarts, "learned_model": learned_model},
+                controller_options={"u_min": spec.u_min, "u_max": spec.u_max}, dataset=name,
+                attack_settings=settings, run_settings=RunSettings(n_jobs=n_jobs),
             )  # fmt: skip
             seconds = (time.perf_counter() - start) / (len(series) * len(spec.deltas))
             clean = frame[frame["attack"] == "original"].set_index("series")["cost"]

@@ -24,9 +24,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from battery_adv_env.control import MPCConstraints
 from battery_adv_env.evaluation.closed_loop_evaluate import closed_loop_evaluate
 from battery_adv_env.evaluation.registry import AttackContext, AttackSpec
 from battery_adv_env.evaluation.series import SeriesSet
+from battery_adv_env.evaluation.settings import AttackSettings, RunSettings
 from battery_adv_env.studies.paper.protocol import DatasetProtocol
 from battery_adv_env.studies.robustness.sweep import TRANSFER_MPC, clean_costs
 
@@ -94,12 +96,8 @@ def closed_loop_rows(
         controller="mpc",
         controller_options={"u_min": proto.u_min, "u_max": proto.u_max},
         horizon=H,
-        method="pgd",
-        steps=steps,
-        attack_options=options,
-        seed=seed,
-        keep_arrays=False,
-        progress=progress,
+        attack_settings=AttackSettings(method="pgd", steps=steps, options=options, seed=seed),
+        run_settings=RunSettings(keep_arrays=False, progress=progress),
     )
     return _with_budgets(frame, proto)
 
@@ -138,7 +136,8 @@ def policy_rows(
     Raises:
         TypeError: if a controller has no ``act`` or ``horizon``.
     """
-    options = {"closed_loop_steps": steps, "mpc_box": (proto.u_min, proto.u_max)}
+    box = MPCConstraints(u_min=proto.u_min, u_max=proto.u_max)
+    options = {"closed_loop_steps": steps, "mpc_constraints": box}
     named = {"transfer_mpc": TRANSFER_MPC, "cost": COST_LQR}
     specs = [named.get(a, a) for a in attacks]
     frames, skipped = [], []
@@ -149,12 +148,10 @@ def policy_rows(
             deltas=list(proto.deltas),
             controller=controller,
             system=controller.system,
-            method="pgd",
-            steps=steps,
-            attack_options=options,
-            seed=seed,
-            keep_arrays=False,
-            progress=f"closed loop: {label}" if progress else False,
+            attack_settings=AttackSettings(method="pgd", steps=steps, options=options, seed=seed),
+            run_settings=RunSettings(
+                keep_arrays=False, progress=f"closed loop: {label}" if progress else False
+            ),
         )
         skipped += [{**s, "controller": label} for s in frame.attrs.get("skipped", [])]
         frames.append(_with_budgets(frame, proto).assign(controller=label))

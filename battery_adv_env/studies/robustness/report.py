@@ -5,12 +5,15 @@ It runs, per dataset (PJM, ARIMA) and window set (the paper's, held-out):
 1. the open-loop rows (`battery_adv_env.studies.robustness.sweep.robustness_open_loop_rows`)
    with their certificates and the detection AUC of every perturbation
    (a chi-square detector fitted on other windows' clean day-ahead forecasts);
-2. optionally (``closed_loop=True``) the closed-loop rows of the re-planning
+2. optionally (``RobustnessSettings.closed_loop``) the closed-loop rows of the re-planning
    MPC (`battery_adv_env.studies.robustness.replanning`);
 3. with ``policies`` (the RL controllers of ``agents``, handed in by the
    caller), their closed-loop rows (`policy_rows`);
 4. the trade-off of cost increase against detection probability
    (`battery_adv_env.studies.robustness.tradeoff`), unless ``tradeoff=False``;
+
+all of it as one `RobustnessSettings` (`battery_adv_env.studies.robustness.settings`),
+made once and passed down;
 
 aggregates them (`battery_adv_env.studies.robustness.table.aggregate`) and
 writes ``robustness.csv`` (the table), ``robustness_rows.csv`` (per window),
@@ -22,6 +25,7 @@ curves of the chi-square detector at the paper's budgets, ``robustness_roc.png``
 
 from __future__ import annotations
 
+import functools
 import json
 import time
 from collections.abc import Mapping, Sequence
@@ -30,11 +34,11 @@ from typing import Any
 
 import pandas as pd
 
-from battery_adv_env._validation import check_positive_int
 from battery_adv_env.evaluation.registry import AttackContext, AttackSpec
-from battery_adv_env.studies.paper.protocol import paper_protocol, paper_series
+from battery_adv_env.evaluation.settings import bundle_or_default
+from battery_adv_env.studies.paper.protocol import DatasetProtocol, paper_series
+from battery_adv_env.studies.robustness.settings import RobustnessSettings
 from battery_adv_env.studies.robustness.sweep import (
-    OPEN_LOOP_ATTACKS,
     VICTIMS,
     RobustnessResult,
     certified_costs,
@@ -45,75 +49,85 @@ from battery_adv_env.studies.robustness.sweep import (
 )
 from battery_adv_env.studies.robustness.table import aggregate, markdown_table
 
-__all__ = ["FALSE_ALARM_RATE", "robustness_report", "write_robustness"]
-
-#: The false-alarm rate of the stealthy attack's detector constraint.
-FALSE_ALARM_RATE = 0.05
+__all__ = ["robustness_report", "stealthy_spec", "write_robustness"]
 
 
-def _stealthy_factory(ctx: AttackContext) -> Any:
+def _stealthy_factory(ctx: AttackContext, detector: Any, false_alarm_rate: float) -> Any:
     """The stealthy cost attack on the LQR of the victim's plant (white-box for the LQR)."""
     from battery_adv_env.attacks import StealthyCostAttack
     from battery_adv_env.control import LQRController
 
     lqr = LQRController(ctx.system, ctx.controller.horizon)
-    detector = ctx.options["detector"]
-    return StealthyCostAttack(lqr, ctx.delta, detector, ctx.options["false_alarm_rate"])
+    return StealthyCostAttack(lqr, ctx.delta, detector, false_alarm_rate)
 
 
-#: The stealthy attack of the report (needs "detector" and "false_alarm_rate" options).
-STEALTHY = AttackSpec("stealthy", _stealthy_factory, "Stealthy cost (chi-square)", "cost")
+def stealthy_spec(detector: Any, false_alarm_rate: float) -> AttackSpec:
+    """The report's stealthy attack against ``detector`` at ``false_alarm_rate`` (an `AttackSpec`).
+
+    The detector and the rate are bound into the factory (picklable), so the sweep's
+    workers need no option to find them.
+    """
+    factory = functools.partial(
+        _stealthy_factory, detector=detector, false_alarm_rate=false_alarm_rate
+    )
+    return AttackSpec("stealthy", factory, "Stealthy cost (chi-square)", "cost")
 
 
 def _dataset_rows(
-    name: str, windows: str, series: Any, attacks: Sequence[str], options: dict[str, Any]
+    windows: str,
+    series: Any,
+    proto: DatasetProtocol,
+    settings: RobustnessSettings,
+    detector: Any,
+    policies: Mapping[str, Any] | None,
 ) -> pd.DataFrame:
-    proto = paper_protocol().datasets[name]
-    specs = [STEALTHY if a == "stealthy" else a for a in attacks]
+    """The rows of one dataset and window set: open loop, then the closed loop and policies."""
+    attacks, _ = settings.attacks_run()
+    stealthy = stealthy_spec(detector, settings.false_alarm_rate)
+    specs = [stealthy if a == "stealthy" else a for a in attacks]
+    model = settings.learned_model
+    options = {} if model is None else {"learned_model": str(model)}
     rows = robustness_open_loop_rows(
-        series, proto, attacks=specs, steps=options["steps"], attack_options=options
+        series, proto, attacks=specs, steps=settings.steps, attack_options=options
     )
     rows["certificate"] = certified_costs(rows, series, proto)
-    rows["auc"] = detection_aucs(rows, series, options["detector"], seed=options["seed"])
+    rows["auc"] = detection_aucs(rows, series, detector, seed=settings.seed)
     skipped = list(rows.attrs.get("skipped", []))
-    if options.get("closed_loop"):
+    if settings.closed_loop:
         from battery_adv_env.studies.robustness.replanning import closed_loop_rows
 
         closed = closed_loop_rows(
             series,
             proto,
-            steps=options["steps"],
-            seed=options["seed"],
-            progress="closed loop: mpc" if options.get("progress") else False,
+            steps=settings.steps,
+            seed=settings.seed,
+            progress="closed loop: mpc" if settings.progress else False,
         )
         skipped += closed.attrs.get("skipped", [])
         rows = pd.concat([rows, closed], ignore_index=True)
-    if options.get("policies"):
+    if policies:
         from battery_adv_env.studies.robustness.replanning import policy_rows
 
         learned = policy_rows(
             series,
             proto,
-            options["policies"],
-            steps=options["steps"],
-            seed=options["seed"],
-            progress=bool(options.get("progress")),
+            policies,
+            steps=settings.steps,
+            seed=settings.seed,
+            progress=settings.progress,
         )
         skipped += learned.attrs["skipped"]
         rows = pd.concat([rows, learned], ignore_index=True)
     rows["windows"] = windows
-    rows["dataset"] = name
+    rows["dataset"] = proto.name
     rows.attrs["skipped"] = skipped
     return rows
 
 
-def _check_datasets(
+def _check_policies(
     datasets: Sequence[str], policies: Mapping[str, Mapping[str, Any]] | None
 ) -> dict[str, Mapping[str, Any]]:
-    """Return ``policies`` as a dict, checked with ``datasets`` (see `robustness_report`)."""
-    bad = [d for d in datasets if d not in ("pjm", "arima")]
-    if bad or not datasets:
-        raise ValueError(f"`datasets` must be among ('pjm', 'arima'), got {list(datasets)!r}")
+    """Return ``policies`` as a dict, checked against the report's ``datasets``."""
     policies = dict(policies or {})
     if set(policies) - set(datasets):
         raise ValueError(
@@ -123,90 +137,71 @@ def _check_datasets(
     return policies
 
 
-def _window_set(name: str, windows: str, held_out: int, data_path: Any) -> Any:
+def _window_set(name: str, windows: str, settings: RobustnessSettings) -> Any:
     """Return the series of one window set: the paper's ("paper") or ``held_out`` others."""
     if windows == "paper":
-        return paper_series(name, data_path=data_path)
-    return held_out_series(name, held_out, data_path=data_path)
+        return paper_series(name, data_path=settings.data_path)
+    return held_out_series(name, settings.held_out, data_path=settings.data_path)
 
 
 def robustness_report(
-    datasets: Sequence[str] = ("pjm", "arima"),
+    settings: RobustnessSettings | None = None,
     *,
-    held_out: int = 10,
-    attacks: Sequence[str] = OPEN_LOOP_ATTACKS,
-    closed_loop: bool = False,
-    steps: int = 5,
-    seed: int = 0,
-    learned_model: Any = None,
     policies: Mapping[str, Mapping[str, Any]] | None = None,
-    tradeoff: bool = True,
-    data_path: Any = None,
-    progress: bool = True,
 ) -> RobustnessResult:
     """Run the robustness report (see the module docstring).
 
     Args:
-        datasets: "pjm" and/or "arima".
-        held_out: held-out windows per dataset (0: the paper's only).
-        attacks: the open-loop attacks; "learned" runs only with ``learned_model``.
-        closed_loop: add the closed-loop rows of the re-planning MPC on both
-            window sets (minutes).
-        steps: PGD steps of the gradient attacks (and Adam steps in the closed loop).
-        seed: the seed of every draw.
-        learned_model: a learned attack's model file (trusted files only).
+        settings: what to run (`RobustnessSettings`: datasets, held-out windows, attacks,
+            closed loop, steps, seed, false-alarm rate, budgets, learned model, trade-off,
+            data, progress); default ``RobustnessSettings()``.
         policies: by dataset, label -> a policy victim with ``act(observation)``
             (e.g. ``{"arima": {"rl": RLController(...), "rl_adv": ...}}``; see
             `policy_rows`), run in the closed loop on both window sets.
-        tradeoff: add the cost-detection trade-off (`tradeoff_report`, a few seconds).
-        data_path: the PJM data.
-        progress: a tqdm bar over the (dataset, window set) runs.
 
     Returns:
         The `RobustnessResult`; ``skipped`` says what was left out and why.
 
     Raises:
-        ValueError: on an unknown dataset or a negative ``held_out``.
+        TypeError: if ``settings`` is not a `RobustnessSettings`.
+        ValueError: if ``policies`` names a dataset the report does not run.
     """
     from tqdm.auto import tqdm
 
     start = time.perf_counter()
-    policies = _check_datasets(datasets, policies)
-    held_out = 0 if held_out == 0 else check_positive_int(held_out, "held_out")
-    skipped: list[tuple[str, str]] = []
-    attacks = list(attacks)
-    if "learned" in attacks and learned_model is None:
-        attacks.remove("learned")
-        skipped.append(("learned", "no learned_model given"))
-    plan = [(d, "paper") for d in datasets] + [(d, "held_out") for d in datasets if held_out]
+    settings = bundle_or_default(settings, RobustnessSettings, "settings")
+    policies = _check_policies(settings.datasets, policies)
+    _, skipped = settings.attacks_run()
+    datasets = settings.datasets
+    plan = [(d, "paper") for d in datasets]
+    plan += [(d, "held_out") for d in datasets if settings.held_out]
     frames = []
     detectors: dict[str, Any] = {}  # one detector per dataset, shared by its window sets
-    for name, windows in tqdm(plan, desc="robustness", disable=not progress, leave=False):
-        series = _window_set(name, windows, held_out, data_path)
+    for name, windows in tqdm(plan, desc="robustness", disable=not settings.progress, leave=False):
+        series = _window_set(name, windows, settings)
         if name not in detectors:
             T = series.values.shape[1]
-            detectors[name] = fit_detector(name, T, seed=seed, data_path=data_path)
-        options = {
-            "steps": steps,
-            "seed": seed,
-            "detector": detectors[name],
-            "false_alarm_rate": FALSE_ALARM_RATE,
-            "closed_loop": closed_loop,
-            "policies": policies.get(name),
-            "progress": progress,
-        }
-        if learned_model is not None:
-            options["learned_model"] = str(learned_model)
-        frames.append(_dataset_rows(name, windows, series, attacks, options))
+            detectors[name] = fit_detector(
+                name, T, seed=settings.seed, data_path=settings.data_path
+            )
+        proto = settings.protocol(name)
+        frames.append(
+            _dataset_rows(windows, series, proto, settings, detectors[name], policies.get(name))
+        )
         skipped += [(s["attack"], s["reason"]) for s in frames[-1].attrs.get("skipped", [])]
     rows = pd.concat(frames, ignore_index=True)
     skipped = list(dict.fromkeys(skipped))  # each dataset and window set says it again
-    table = aggregate(rows, seed=seed)
+    table = aggregate(rows, seed=settings.seed)
     trade = roc = None
-    if tradeoff:
+    if settings.tradeoff:
         from battery_adv_env.studies.robustness.tradeoff import tradeoff_report
 
-        trade, roc = tradeoff_report(datasets, seed=seed, data_path=data_path)
+        trade, roc = tradeoff_report(
+            datasets,
+            false_alarm_rate=settings.false_alarm_rate,
+            seed=settings.seed,
+            data_path=settings.data_path,
+        )
     seconds = time.perf_counter() - start
     return RobustnessResult(table, rows, skipped, seconds, tradeoff=trade, roc=roc)
 

@@ -32,6 +32,7 @@ from battery_adv_env._validation import check_positive_int
 from battery_adv_env.evaluation.evaluate import evaluate
 from battery_adv_env.evaluation.registry import AttackContext, AttackSpec
 from battery_adv_env.evaluation.series import SeriesSet
+from battery_adv_env.evaluation.settings import AttackSettings, RunSettings
 from battery_adv_env.studies.paper.protocol import DatasetProtocol, arima_set
 from battery_adv_env.studies.paper.run_series import build_series
 
@@ -102,12 +103,15 @@ def held_out_series(dataset: str, count: int = 10, *, data_path: Any = None) -> 
 
 
 def _transfer_factory(ctx: AttackContext) -> Any:
-    """The MPC's white-box cost gradient (PGD), whatever the victim: a transfer attack."""
+    """The MPC's white-box cost gradient (PGD), whatever the victim: a transfer attack.
+
+    The surrogate MPC's bounds are the option "mpc_constraints" (an `MPCConstraints`).
+    """
     from battery_adv_env.attacks import GradientAttack
     from battery_adv_env.control import MPCController
 
-    lo, hi = ctx.options["mpc_box"]
-    surrogate = MPCController(ctx.system, ctx.controller.horizon, u_min=lo, u_max=hi)
+    box = ctx.options["mpc_constraints"]
+    surrogate = MPCController(ctx.system, ctx.controller.horizon, constraints=box)
     steps = ctx.options.get("steps", 10)
     return GradientAttack(
         surrogate, "cost", ctx.delta, norm=ctx.norm, method="pgd", steps=steps, seed=ctx.seed
@@ -118,9 +122,20 @@ def _transfer_factory(ctx: AttackContext) -> Any:
 TRANSFER_MPC = AttackSpec("transfer_mpc", _transfer_factory, "MPC cost gradient (transfer)", "cost")
 
 
-def _victims(proto: DatasetProtocol, delta: float, names: Sequence[str]) -> list[Any]:
-    """The open-loop victims of ``names`` at one budget (robust radii scale with it)."""
-    box = {"u_min": proto.u_min, "u_max": proto.u_max}
+def _box(proto: DatasetProtocol) -> dict[str, Any]:
+    """The MPCs' options of a dataset: its power box as one `MPCConstraints`."""
+    from battery_adv_env.control import MPCConstraints
+
+    return {"constraints": MPCConstraints(u_min=proto.u_min, u_max=proto.u_max)}
+
+
+def _victims(names: Sequence[str], box: dict[str, Any]) -> list[Any]:
+    """The open-loop victims of ``names``: the robust MPCs' radii follow the budget.
+
+    A robust victim is ``("robust_mpc", {..., "delta_factor": f})``: the sweep builds it
+    per budget with radius ``f * delta`` and labels its rows "robust_mpc_<f>x" (see
+    `ControllerSpec`).
+    """
     out: list[Any] = []
     for name in names:
         if name == "lqr":
@@ -128,17 +143,8 @@ def _victims(proto: DatasetProtocol, delta: float, names: Sequence[str]) -> list
         elif name == "mpc":
             out.append(("mpc", box))
         elif name in ROBUST_FACTORS:
-            out.append(("robust_mpc", {**box, "delta": ROBUST_FACTORS[name] * delta}))
+            out.append(("robust_mpc", {**box, "delta_factor": ROBUST_FACTORS[name]}))
     return out
-
-
-def _relabel(frame: pd.DataFrame, names: Sequence[str], delta: float) -> pd.DataFrame:
-    """Name the robust victims by their factor ("robust_mpc_2x") instead of their radius."""
-    labels = {
-        f"robust_mpc(delta={ROBUST_FACTORS[n] * delta:g})": n for n in names if n in ROBUST_FACTORS
-    }
-    frame["controller"] = frame["controller"].replace(labels)
-    return frame
 
 
 def robustness_open_loop_rows(
@@ -165,7 +171,8 @@ def robustness_open_loop_rows(
         ValueError: on the errors of `evaluate`.
     """
     specs = [TRANSFER_MPC if a == "transfer_mpc" else a for a in attacks]
-    options = {"mpc_box": (proto.u_min, proto.u_max), "steps": steps, **dict(attack_options or {})}
+    box = _box(proto)
+    options = {"mpc_constraints": box["constraints"], "steps": steps, **dict(attack_options or {})}
     names = [v for v in victims if v in ("lqr", "mpc") or v in ROBUST_FACTORS]
     frames = []
     for delta in proto.deltas:
@@ -173,14 +180,10 @@ def robustness_open_loop_rows(
             series,
             attacks=specs,
             deltas=[delta],
-            controller=_victims(proto, delta, names),
-            method="pgd",
-            steps=steps,
-            attack_options=options,
-            seed=seed,
-            keep_arrays=True,
+            controller=_victims(names, box),
+            attack_settings=AttackSettings(method="pgd", steps=steps, options=options, seed=seed),
+            run_settings=RunSettings(keep_arrays=True),
         )
-        frame = _relabel(frame, names, delta)
         frame["budget"] = float(delta)
         frames.append(frame)
     out = pd.concat(frames, ignore_index=True)
@@ -208,16 +211,17 @@ def clean_costs(rows: pd.DataFrame) -> np.ndarray:
 
 
 def _victim(name: str, system: Any, T: int, proto: DatasetProtocol, budget: float) -> Any:
-    """The controller of one open-loop victim name at one budget."""
-    from battery_adv_env.control import LQRController, MPCController
-    from battery_adv_env.defenses import RobustMPCController
+    """The controller of one open-loop victim name at one budget (the sweep's own recipe)."""
+    from battery_adv_env.evaluation.victims import ControllerSpec
 
+    box = _box(proto)
     if name == "lqr":
-        return LQRController(system, T)
-    box = {"u_min": proto.u_min, "u_max": proto.u_max}
+        return ControllerSpec("lqr", system, T).build()
     if name == "mpc":
-        return MPCController(system, T, **box)
-    return RobustMPCController(system, T, ROBUST_FACTORS[name] * budget, **box)
+        return ControllerSpec("mpc", system, T, box).build()
+    return ControllerSpec("robust_mpc", system, T, box, delta_factor=ROBUST_FACTORS[name]).build(
+        budget
+    )
 
 
 def certified_costs(

@@ -18,6 +18,7 @@ from agents.adversary.metadata import adversary_metadata, read_metadata
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.envs.adversary.env import AdversaryEnv
 from battery_adv_env.envs.adversary.spaces import flat_observation
+from battery_adv_env.evaluation.settings import AttackSettings, RunSettings
 
 PAPER = InputDrivenSystem.paper()
 
@@ -78,8 +79,8 @@ def test_evaluate_runs_the_registered_learned_row_and_its_increase_is_exact(tiny
         S,
         attacks=["learned"],
         deltas=[0.5, 2.0],
-        attack_options={"learned_model": str(tiny_run)},
-        keep_arrays=True,
+        attack_settings=AttackSettings(options={"learned_model": str(tiny_run)}),
+        run_settings=RunSettings(keep_arrays=True),
     )
     rows = df[df["attack"] == "learned"]
     assert len(rows) == 4

@@ -5,7 +5,7 @@ import pytest
 
 from agents.adversary.learned_attack import LearnedAttack
 from battery_adv_env import InputDrivenSystem
-from battery_adv_env.control import LQRController, MPCController
+from battery_adv_env.control import LQRController, MPCConstraints, MPCController
 from battery_adv_env.data import arima_series
 from battery_adv_env.defenses import RobustMPCController, certify
 
@@ -26,8 +26,10 @@ def _increase(ctrl, S, S_hat):
     "make",
     [
         lambda T: LQRController(PAPER, T),
-        lambda T: MPCController(PAPER, T, u_min=1.0, u_max=5.0),
-        lambda T: RobustMPCController(PAPER, T, DELTA, u_min=1.0, u_max=5.0),
+        lambda T: MPCController(PAPER, T, constraints=MPCConstraints(u_min=1.0, u_max=5.0)),
+        lambda T: RobustMPCController(
+            PAPER, T, DELTA, constraints=MPCConstraints(u_min=1.0, u_max=5.0)
+        ),
     ],
     ids=["lqr", "box_mpc", "robust_mpc"],
 )

@@ -9,7 +9,7 @@ from agents.adversary.report import REPORT_SETTINGS, render_report
 from agents.adversary.teacher_training import train_teacher_adversary
 from agents.adversary.train import train_adversary
 from battery_adv_env import InputDrivenSystem
-from battery_adv_env.control import MPCController
+from battery_adv_env.control import MPCConstraints, MPCController
 from battery_adv_env.evaluation.receding_horizon import run_episode
 from battery_adv_env.studies.paper import protocol
 from battery_adv_env.studies.robustness.closed_loop_goal import closed_loop_goal
@@ -48,7 +48,9 @@ def test_compare_sequential_matches_a_direct_closed_loop_run(tiny_model, monkeyp
     # the learned rows against LearnedAttack + run_episode, the path a user writes by hand
     values = series.values
     ctrl = MPCController(
-        InputDrivenSystem.paper(), values.shape[1], u_min=spec.u_min, u_max=spec.u_max
+        InputDrivenSystem.paper(),
+        values.shape[1],
+        constraints=MPCConstraints(u_min=spec.u_min, u_max=spec.u_max),
     )
     box = {"u_min": spec.u_min, "u_max": spec.u_max}
     clean = [run_episode(S, ctrl, **box)["cost"] for S in values]
@@ -78,8 +80,11 @@ def test_a_teacher_model_reads_each_budget_in_the_sequential_comparison(tmp_path
     rows = compare_sequential(res.model_path, REPORT_SETTINGS["arima-seq-teacher"],
                               closed_loop_steps=1)  # fmt: skip
     spec = protocol.paper_protocol().datasets["arima"]
-    ctrl = MPCController(InputDrivenSystem.paper(), series.values.shape[1], u_min=spec.u_min,
-                         u_max=spec.u_max)  # fmt: skip
+    ctrl = MPCController(
+        InputDrivenSystem.paper(),
+        series.values.shape[1],
+        constraints=MPCConstraints(u_min=spec.u_min, u_max=spec.u_max),
+    )
     box = {"u_min": spec.u_min, "u_max": spec.u_max}
     for row in rows:
         attack = LearnedAttack(str(res.model_path), delta=row["delta"])

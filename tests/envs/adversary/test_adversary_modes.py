@@ -31,7 +31,7 @@ def test_one_shot_reward_against_the_lqr_is_the_quadratic_form_of_eq_7(a):
 
 
 def test_one_shot_reward_matches_an_independent_plan_against_the_mpc():
-    from battery_adv_env.control import MPCController
+    from battery_adv_env.control import MPCConstraints, MPCController
 
     env = AdversaryEnv(victim="mpc", target="max_u", delta=1.0)
     _, info = env.reset(seed=0, options={"window": 4})
@@ -40,7 +40,7 @@ def test_one_shot_reward_matches_an_independent_plan_against_the_mpc():
     from battery_adv_env.data import arima_series
 
     S = arima_series(50, 4)
-    mpc = MPCController(PAPER, 50, u_min=1.0, u_max=5.0)
+    mpc = MPCController(PAPER, 50, constraints=MPCConstraints(u_min=1.0, u_max=5.0))
     d = perturbation_from_action(a, 1.0)
     before = mpc.plan(1.0, S).u.max()
     after = mpc.plan(1.0, S + d).u.max()
@@ -90,11 +90,15 @@ def test_sequential_rewards_sum_to_the_closed_loop_cost_increase(victim):
         steps += 1
         assert truncated is False
     assert steps == 8
-    from battery_adv_env.control import MPCController
+    from battery_adv_env.control import MPCConstraints, MPCController
     from battery_adv_env.data import arima_series
 
     S = arima_series(15, seed)
-    ctrl = LQRController(PAPER, 8) if victim == "lqr" else MPCController(PAPER, 8, u_min=1, u_max=5)
+    ctrl = (
+        LQRController(PAPER, 8)
+        if victim == "lqr"
+        else MPCController(PAPER, 8, constraints=MPCConstraints(u_min=1, u_max=5))
+    )
     clean = _closed_loop_cost(S, 8, 8, 0.0, ctrl)
     attacked = _closed_loop_cost(S, 8, 8, perturbation_from_action(a, 0.5), ctrl)
     assert info["target_before"] == pytest.approx(clean, rel=1e-10)

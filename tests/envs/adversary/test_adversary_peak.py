@@ -95,7 +95,7 @@ def test_bad_arguments_raise_typed_errors_naming_them(call, error, match):
 
 
 def test_a_bump_at_the_clean_plans_peak_raises_the_mpcs_max_u_as_an_independent_plan_says():
-    from battery_adv_env.control import MPCController
+    from battery_adv_env.control import MPCConstraints, MPCController
     from battery_adv_env.data import arima_series
 
     env = AdversaryEnv(victim="mpc", target="max_u", delta=1.0, action_map="peak")
@@ -103,7 +103,9 @@ def test_a_bump_at_the_clean_plans_peak_raises_the_mpcs_max_u_as_an_independent_
     assert env.action_space.shape == (50,)
     env.reset(seed=0, options={"window": 4})
     S = arima_series(50, 4)
-    mpc = MPCController(InputDrivenSystem.paper(), 50, u_min=1.0, u_max=5.0)
+    mpc = MPCController(
+        InputDrivenSystem.paper(), 50, constraints=MPCConstraints(u_min=1.0, u_max=5.0)
+    )
     clean = mpc.plan(1.0, S).u.ravel()
     a = -np.ones(50, dtype=np.float32)
     a[int(np.argmax(clean))] = 1.0

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from battery_adv_env import InputDrivenSystem
-from battery_adv_env.control import MPCController
+from battery_adv_env.control import MPCConstraints, MPCController
 from battery_adv_env.data import arima_series
 from battery_adv_env.envs.adversary.env import AdversaryEnv
 from battery_adv_env.envs.adversary.reward import default_reward_scale, relative_reward_scale
@@ -29,7 +29,7 @@ def small_env(**kwargs):
 
 def _episode(S_real, d_per_step):
     """The realised cost and ||u||_1 of the box MPC's closed loop, each window shifted by ``d``."""
-    ctrl = MPCController(PAPER, T, u_min=1.0, u_max=5.0)
+    ctrl = MPCController(PAPER, T, constraints=MPCConstraints(u_min=1.0, u_max=5.0))
     x, cost, l1 = 1.0, 1.0, 0.0
     for t in range(T):
         plan = ctrl.plan(np.array([x]), S_real[t : t + T] + d_per_step)
@@ -73,7 +73,7 @@ def test_each_step_reward_is_its_extra_stage_cost_over_the_clean_loops():
     a = np.ones(8, dtype=np.float32)
     info, scale, rewards, _ = _run(env, a, 1)
     S = arima_series(2 * T - 1, info["window"])
-    ctrl = MPCController(PAPER, T, u_min=1.0, u_max=5.0)
+    ctrl = MPCController(PAPER, T, constraints=MPCConstraints(u_min=1.0, u_max=5.0))
     stages = []
     for d in (0.0, perturbation_from_action(a, 1.0)):
         x, out = 1.0, []
