@@ -56,7 +56,7 @@ def main(args: Args) -> dict:
     import numpy as np
     from gymnasium.utils.env_checker import check_env
 
-    from battery_adv_env.control import MPCController
+    from battery_adv_env.control import MPCConstraints, MPCController
     from battery_adv_env.wrappers import RLReady
 
     env = RLReady(gym.make(args.env_id))  # what an RL library trains on
@@ -68,7 +68,11 @@ def main(args: Args) -> dict:
 
     raw = gym.make(args.env_id)  # the MPC plans on the forecast window of the raw observation
     base = raw.unwrapped
-    mpc = MPCController(base.system, base.forecast_horizon, u_min=base.u_min, u_max=base.u_max)
+    mpc = MPCController(
+        base.system,
+        base.forecast_horizon,
+        constraints=MPCConstraints(u_min=base.u_min, u_max=base.u_max),
+    )
     planned = [rollout(raw, mpc.act, s) for s in range(args.episodes)]
 
     costs = {"random": [c for _, c in random], "mpc": [c for _, c in planned]}

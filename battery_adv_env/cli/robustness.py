@@ -15,6 +15,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from battery_adv_env.studies.robustness.report import robustness_report, write_robustness
+    from battery_adv_env.studies.robustness.settings import RobustnessSettings
 
     if args.readme:  # before the run, not after it
         from battery_adv_env.studies.readme import check_readme
@@ -38,9 +39,8 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
             for dataset, victims in loaded.items():
                 policies.setdefault(dataset, {}).update(victims)
         policies = {k: v for k, v in policies.items() if k in args.datasets}
-    result = robustness_report(
-        args.datasets,
-        policies=policies,
+    settings = RobustnessSettings(
+        datasets=tuple(args.datasets),
         held_out=args.held_out,
         closed_loop=args.closed_loop,
         steps=args.steps,
@@ -48,6 +48,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
         learned_model=args.learned_model,
         progress=not args.no_progress,
     )
+    result = robustness_report(settings, policies=policies)
     from battery_adv_env.evaluation.results_dir import flag_settings, relocate, results_dir
 
     with results_dir(args.out, "battery-adv robustness", flag_settings(args)) as work:

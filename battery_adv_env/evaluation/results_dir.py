@@ -1,12 +1,16 @@
-"""`results_dir`: write a command's results folder whole or not at all, with a manifest.
+"""`results_dir`: write a command's results into a folder whole or not at all, with a manifest.
 
 A command that writes a folder of results (``reproduce``, ``robustness``,
-``train-* --report``) writes it into a hidden sibling temporary folder
-and renames that into place when the work is done; its ``manifest.json``
-holds the command, its settings, the code version and ``"complete": true``.
-Interrupted, the command leaves the previous folder untouched (and the
-temporary one is removed); a folder of two mixed runs cannot arise.
-`write_file_atomic` does the same for one file (``evaluate --out``).
+``train-* --report``) writes into a hidden sibling temporary folder; when the
+work is done its files replace those of the same names in the results folder,
+the folder's other files are left alone (``docs/results`` holds several
+commands' outputs), and ``manifest.json`` comes last: the command, its
+settings, the code version, the files the run wrote and ``"complete": true``.
+The previous manifest is removed before the first file moves, so a folder
+whose manifest is missing was interrupted while it was being replaced, and one
+whose manifest is there holds, under the names it lists, one run's files.
+Interrupted before that, the folder is untouched (the temporary one is
+removed). `write_file_atomic` does the same for one file (``evaluate --out``).
 """
 
 from __future__ import annotations
@@ -88,20 +92,30 @@ def relocate(paths: Mapping[str, Any], work: Path, final: Any) -> dict[str, Path
     return out
 
 
-def _replace_dir(tmp: Path, final: Path) -> None:
-    """Move ``tmp`` to ``final``; an existing ``final`` is moved aside first, then removed."""
-    old = None
-    if final.exists() or final.is_symlink():
-        old = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".old", dir=final.parent))
-        os.replace(final, old / final.name)
-    os.replace(tmp, final)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+def _move_into(tmp: Path, final: Path) -> list[str]:
+    """Move ``tmp``'s entries into ``final`` (same names replaced, the manifest last).
+
+    Returns:
+        The moved entries' names, the manifest's excepted, sorted.
+    """
+    final.mkdir(parents=True, exist_ok=True)
+    (final / MANIFEST).unlink(missing_ok=True)  # from here until the end: no manifest
+    names = sorted(p.name for p in tmp.iterdir() if p.name != MANIFEST)
+    for name in names:
+        target = final / name
+        if target.is_dir() and not target.is_symlink():
+            aside = Path(tempfile.mkdtemp(prefix=f".{name}.", suffix=".old", dir=final))
+            os.replace(target, aside / name)
+            shutil.rmtree(aside, ignore_errors=True)
+        os.replace(tmp / name, target)
+    return names
 
 
 @contextmanager
 def results_dir(out: Any, command: str, settings: Mapping[str, Any]) -> Iterator[Path]:
-    """Yield a temporary folder to write into; on success it becomes ``out`` with a manifest.
+    """Yield a temporary folder to write into; on success its files move into ``out``.
+
+    Files of ``out`` that the run did not write stay; ``manifest.json`` lists those it did.
 
     Args:
         out: the results folder.
@@ -118,8 +132,9 @@ def results_dir(out: Any, command: str, settings: Mapping[str, Any]) -> Iterator
         ...     with results_dir(out, "demo", {"seed": 0}) as work:
         ...         _ = (work / "a.csv").write_text("x")
         ...     names = sorted(p.name for p in out.iterdir())
-        ...     names, json.loads((out / MANIFEST).read_text())["complete"]
-        (['a.csv', 'manifest.json'], True)
+        ...     meta = json.loads((out / MANIFEST).read_text())
+        ...     names, meta["complete"], meta["files"]
+        (['a.csv', 'manifest.json'], True, ['a.csv'])
     """
     final = Path(out)
     if final.is_file():
@@ -129,12 +144,14 @@ def results_dir(out: Any, command: str, settings: Mapping[str, Any]) -> Iterator
     tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".partial", dir=final.parent))
     try:
         yield tmp
-        text = json.dumps(manifest(command, settings, started), indent=2) + "\n"
+        written = sorted(str(p.relative_to(tmp)) for p in tmp.rglob("*") if p.is_file())
+        meta = {**manifest(command, settings, started), "files": written}
+        _move_into(tmp, final)
+        text = json.dumps(meta, indent=2) + "\n"
         (tmp / MANIFEST).write_text(text, encoding="utf-8")
-        _replace_dir(tmp, final)
-    except BaseException:
+        os.replace(tmp / MANIFEST, final / MANIFEST)
+    finally:
         shutil.rmtree(tmp, ignore_errors=True)
-        raise
 
 
 def write_file_atomic(path: Any, write: Any, command: str, settings: Mapping[str, Any]) -> Path:

@@ -16,7 +16,9 @@ from battery_adv_env._lazy import lazy_exports
 
 __all__ = [
     "PAPER_RESULTS",
+    "FigureFrame",
     "PaperProtocol",
+    "RobustnessSettings",
     "arima_set",
     "detection_delays",
     "detection_study",
@@ -35,6 +37,8 @@ __all__ = [
 _WHERE = {
     "PAPER_RESULTS": "battery_adv_env.studies.paper.protocol",
     "PaperProtocol": "battery_adv_env.studies.paper.protocol",
+    "RobustnessSettings": "battery_adv_env.studies.robustness.settings",
+    "FigureFrame": "battery_adv_env.studies.panels",
     "arima_set": "battery_adv_env.studies.paper.protocol",
     "detection_delays": "battery_adv_env.studies.detection.delays",
     "detection_study": "battery_adv_env.studies.detection.roc",

@@ -5,7 +5,7 @@ import pytest
 
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.attacks import OnlineAttack
-from battery_adv_env.control import LQRController, MPCController
+from battery_adv_env.control import LQRController, MPCConstraints, MPCController
 from battery_adv_env.envs import BatteryStorageEnv
 from battery_adv_env.evaluation.receding_horizon import run_episode
 from battery_adv_env.wrappers import ForecastAttack
@@ -105,7 +105,12 @@ def test_online_raises_the_realised_cost():
 
 
 def test_history_targets_and_reset():
-    ctrl, T = MPCController(InputDrivenSystem.paper(), 4, u_min=0.5, u_max=2.5), 6
+    ctrl, T = (
+        MPCController(
+            InputDrivenSystem.paper(), 4, constraints=MPCConstraints(u_min=0.5, u_max=2.5)
+        ),
+        6,
+    )
     attack = OnlineAttack(ctrl, 0.3, target="max_u")
     results, u, _ = attacked_episode(ctrl, demand(), T, attack, u_max=2.5)
     assert [r.info["time"] for r in results] == list(range(T + 1))
@@ -139,6 +144,8 @@ def test_bad_arguments_raise_typed_errors(make, error, pattern):
 
 
 def test_power_limits_in_the_wrong_order_are_refused_at_construction():
-    ctrl = MPCController(InputDrivenSystem.paper(), 4, u_min=-1.0, u_max=1.0)
+    ctrl = MPCController(
+        InputDrivenSystem.paper(), 4, constraints=MPCConstraints(u_min=-1.0, u_max=1.0)
+    )
     with pytest.raises(ValueError, match=r"`u_min` must be <= `u_max`, got u_min=5 and u_max=1"):
         OnlineAttack(ctrl, 0.5, u_min=5, u_max=1)

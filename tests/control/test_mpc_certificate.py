@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from scipy.optimize import linprog
 
 from battery_adv_env import InputDrivenSystem
-from battery_adv_env.control import MPCController
+from battery_adv_env.control import MPCConstraints, MPCController
 
 T = 21
 
@@ -92,7 +92,9 @@ def test_optimal_is_never_returned_on_an_lp_infeasible_problem(method):
     system, x0, S, x_max = random_instance(101)
     lp = unboxed_margin(system, x0, S, x_max)
     assert lp < -0.5
-    plan = MPCController(system, T, x_max=x_max, method=method).plan(x0, S)
+    plan = MPCController(system, T, method=method, constraints=MPCConstraints(x_max=x_max)).plan(
+        x0, S
+    )
     assert plan.status == "infeasible"
     x = system.rollout(x0, plan.u, S)
     assert plan.info["violation"] == pytest.approx(np.maximum(x[1:] - x_max, 0).sum(), rel=1e-9)
@@ -110,7 +112,9 @@ def test_both_solvers_infeasible_verdict_is_right_by_a_farkas_certificate(method
     system, x0, S, x_max = random_instance(4)
     lp = unboxed_margin(system, x0, S, x_max)
     assert lp == pytest.approx(-1.0116, abs=1e-3)
-    plan = MPCController(system, T, x_max=x_max, method=method).plan(x0, S)
+    plan = MPCController(system, T, method=method, constraints=MPCConstraints(x_max=x_max)).plan(
+        x0, S
+    )
     assert plan.status == "infeasible"
     assert plan.info["violation"] >= -lp - 1e-9
 
@@ -124,7 +128,9 @@ def test_problem_feasible_only_for_huge_inputs_is_not_called_infeasible(method):
     claim holds: the plan is "inaccurate" (no certified optimum) and meets the bounds.
     """
     system, x0, S, x_max = random_instance(392)
-    plan = MPCController(system, T, x_max=x_max, method=method).plan(x0, S)
+    plan = MPCController(system, T, method=method, constraints=MPCConstraints(x_max=x_max)).plan(
+        x0, S
+    )
     assert plan.status == "inaccurate"
     x = system.rollout(x0, plan.u, S)
     assert np.all(x[1:] <= x_max + 1e-6)
@@ -176,7 +182,7 @@ def test_status_agrees_with_the_lp_feasibility_oracle(seed, dims, ub, xm, spread
     rng.uniform(0.2, 2.0)
     x_max = xm * rng.uniform(0.1, 3.0, size=system.n)
     box = {} if ub is None else {"u_min": -ub, "u_max": ub}
-    ctrl = MPCController(system, T, x_max=x_max, **box)
+    ctrl = MPCController(system, T, constraints=MPCConstraints(x_max=x_max, **box))
     plan = ctrl.plan(x0, S)
     batch = ctrl.plan_batch(x0[None], S[None])
     if ub is None:

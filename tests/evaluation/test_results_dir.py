@@ -1,4 +1,4 @@
-"""`results_dir`: a results folder is written whole (with a manifest) or left as it was."""
+"""`results_dir`: a run's files land whole (with a manifest) or the folder is left as it was."""
 
 import json
 
@@ -7,17 +7,26 @@ import pytest
 from battery_adv_env.evaluation.results_dir import MANIFEST, results_dir, write_file_atomic
 
 
-def test_a_finished_run_replaces_the_folder_and_records_its_settings(tmp_path):
+def test_a_finished_run_replaces_its_files_and_records_its_settings(tmp_path):
     out = tmp_path / "res"
-    out.mkdir()
-    (out / "old.csv").write_text("old run")
+    (out / "figures").mkdir(parents=True)
+    (out / "robustness.csv").write_text("old run")
+    (out / "figures" / "stale.png").write_text("old run")
+    (out / "other_command.md").write_text("another command's file")
     with results_dir(out, "battery-adv robustness", {"seed": 3, "out": out}) as work:
         assert work.parent == tmp_path
         assert work != out
         (work / "robustness.csv").write_text("new run")
-        assert (out / "old.csv").read_text() == "old run"  # untouched while the run writes
-    assert sorted(p.name for p in out.iterdir()) == [MANIFEST, "robustness.csv"]
+        (work / "figures").mkdir()
+        (work / "figures" / "cost.png").write_text("new run")
+        assert (out / "robustness.csv").read_text() == "old run"  # untouched while it runs
+    names = sorted(p.name for p in out.iterdir())
+    assert names == sorted([MANIFEST, "figures", "other_command.md", "robustness.csv"])
+    assert (out / "robustness.csv").read_text() == "new run"
+    assert (out / "other_command.md").read_text() == "another command's file"  # left alone
+    assert [p.name for p in (out / "figures").iterdir()] == ["cost.png"]  # the run's folder
     meta = json.loads((out / MANIFEST).read_text())
+    assert meta["files"] == ["figures/cost.png", "robustness.csv"]
     assert meta["complete"] is True
     assert meta["command"] == "battery-adv robustness"
     assert meta["settings"] == {"seed": 3, "out": str(out)}
