@@ -16,6 +16,7 @@ import numpy as np
 
 from battery_adv_env.control import qp
 from battery_adv_env.control.base import Plan
+from battery_adv_env.control.least_violation_lp import lp_least_violation
 
 __all__ = ["REFERENCE_KKT_TOL", "MPCFallbacks"]
 
@@ -96,6 +97,15 @@ class MPCFallbacks:
             return self._last_resort(x0, S, f"least-violation fallback failed: {msg}")
         plan = self._finish_fallback(x0, S, u, "least-violation (clarabel)", note)
         plan.info["least_violation"] = msg
+        if plan.info["violation"] > self._cert.violation_tol:  # a second opinion (HiGHS)
+            u_lp = lp_least_violation(self.system, b, x0, S)
+            if u_lp is not None and np.all(np.isfinite(u_lp)):
+                other = self._finish_fallback(x0, S, u_lp, "least-violation (highs)", note)
+                # a real gain, not phase 2's level slack (<= 1e-5 of the scaled level)
+                gain = 1e-4 * max(plan.info["violation"], self._cert.scale)
+                if other.info["violation"] < plan.info["violation"] - gain:
+                    other.info["least_violation"] = f"HiGHS LP below Clarabel's ({msg})"
+                    plan = other
         if plan.info["violation"] <= self._cert.violation_tol:
             # phase 1 met every bound: the problem is feasible, though no solver certified
             # its optimum (a Clarabel "infeasible" on a problem feasible only for huge inputs)

@@ -44,6 +44,7 @@ class PlanCertificate:
         violation_tol: the largest total violation of a certified plan.
         cost_limit: the largest cost ``J`` of a certified plan (``inf`` without
             state bounds).
+        scale: ``max(1, largest finite |state bound|, E)``.
 
     Example:
         >>> import numpy as np
@@ -56,6 +57,7 @@ class PlanCertificate:
 
     violation_tol: float
     cost_limit: float
+    scale: float = 1.0
 
     @classmethod
     def of(cls, bounds: Bounds, R: np.ndarray) -> PlanCertificate:
@@ -67,10 +69,10 @@ class PlanCertificate:
             scale = max(scale, bounds.energy)
         tol = KKT_OPTIMAL * (T * n + 1) * scale
         if not bounds.has_state:
-            return cls(tol, math.inf)
+            return cls(tol, math.inf, scale)
         lam = float(np.linalg.eigvalsh(0.5 * (R + R.T))[0])
         reach = ROUNDING_RANGE * scale  # inf beyond float64, not an OverflowError
-        return cls(tol, lam * reach * reach)
+        return cls(tol, lam * reach * reach, scale)
 
     def passes(self, violation: float, cost: float) -> bool:
         """Whether a plan of this total ``violation`` and cost ``J`` is certified."""

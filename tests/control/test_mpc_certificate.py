@@ -131,6 +131,25 @@ def test_problem_feasible_only_for_huge_inputs_is_not_called_infeasible(method):
     assert plan.info["violation"] <= 1e-6
 
 
+@pytest.mark.parametrize("method", ["fast", "reference"])
+def test_lp_feasible_problem_both_solvers_called_infeasible_is_not_infeasible(method):
+    """Seed 1208 (found by the property test): the LP is right, both solvers were wrong.
+
+    Open-loop unstable (|eig| 1.08), no input box: the LP's margin is -0.047
+    with |u| <= 1e4 but +1 (its cap) with |u| <= 1e6, and its plan, rolled out,
+    stays 1.0 below every bound. Clarabel's least-violation phase 1 stopped
+    at a violation of 1.46, so both solvers said "infeasible"; HiGHS's LP
+    phase 1 (`lp_least_violation`) now gives a plan within the bounds.
+    """
+    system, x0, S, x_max = random_instance(1208)
+    assert margin(system, x0, S, -1e6, 1e6, x_max) == pytest.approx(1.0)
+    plan = MPCController(system, T, x_max=x_max, method=method).plan(x0, S)
+    assert plan.status == "inaccurate"
+    assert plan.info["solver"] == "least-violation (highs)"
+    x = system.rollout(x0, plan.u, S)
+    assert np.all(x[1:] <= x_max + 1e-6)
+
+
 def certified_feasible(plan, system, x0, S, x_max, u_lo, u_hi) -> None:
     x = system.rollout(x0, plan.u, S)
     scale = max(1.0, float(np.abs(x_max).max()))
@@ -160,6 +179,7 @@ def drawn_instance(seed: int, n: int, m: int, p: int):
 )
 @example(101, (2, 1, 2), None, 1.0, 1.0)  # "optimal" with inputs ~4e16 before the certificate
 @example(392, (2, 1, 2), None, 1.0, 1.0)  # "optimal", violation 0.037, before the certificate
+@example(1208, (2, 1, 2), None, 1.0, 1.0)  # "infeasible" on an LP-feasible problem
 def test_status_agrees_with_the_lp_feasibility_oracle(seed, dims, ub, xm, spread):
     """Random state-bounded problems (T = 21), with or without an input box.
 
