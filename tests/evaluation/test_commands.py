@@ -2,6 +2,7 @@
 
 import logging
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -261,3 +262,23 @@ def test_evaluate_out_is_written_whole_with_a_manifest(tmp_path, capsys):
         "rows.csv",
         "rows.csv.manifest.json",
     ]
+
+
+def test_reproduce_writes_its_folder_whole_with_a_manifest(tmp_path, capsys):
+    import json
+
+    out = tmp_path / "res"
+    out.mkdir()
+    (out / "stale.csv").write_text("a previous run")
+    argv = ["reproduce", "--out", str(out), "--datasets", "arima", "--arima-count", "2"]
+    assert _run([*argv, "--no-figures", "--no-progress"]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert "stale.csv" not in names  # one run's files, not two runs mixed
+    meta = json.loads((out / "manifest.json").read_text())
+    assert meta["complete"] is True
+    assert meta["command"] == "battery-adv reproduce"
+    assert meta["settings"]["arima_count"] == 2
+    wrote = capsys.readouterr().out.strip().splitlines()[-1].removeprefix("wrote ").split(", ")
+    assert wrote
+    assert all(Path(p).is_file() and Path(p).parent == out for p in wrote)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
