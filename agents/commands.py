@@ -116,6 +116,14 @@ def env_id_type(kind: str) -> Callable[[str], str]:
     return parse
 
 
+class _Given(argparse.Action):
+    """Store the value and record that the flag was given (``args.given_<dest>``)."""
+
+    def __call__(self, parser: Any, namespace: Any, values: Any, option_string: Any = None):
+        setattr(namespace, self.dest, values)
+        setattr(namespace, f"given_{self.dest}", True)
+
+
 def _check_partners(args: argparse.Namespace) -> None:
     """Refuse flags that would do nothing without their partner (before any training).
 
@@ -125,7 +133,7 @@ def _check_partners(args: argparse.Namespace) -> None:
     if hasattr(args, "trainer"):  # train-adversary
         if args.settings is not None and not args.report:
             raise ValueError("--settings needs --report (it picks the report's settings)")
-        if args.trainer == "teacher" and args.algo is not None:
+        if args.trainer == "teacher" and getattr(args, "given_algo", False):
             raise ValueError(
                 f"--algo {args.algo} does not apply to --trainer teacher (it clones a teacher)"
             )
@@ -141,7 +149,6 @@ def _cmd_train_adversary(args: argparse.Namespace) -> int:
     from agents.report import adversary_report
 
     _check_partners(args)
-    args.algo = args.algo or "ppo"
 
     common = dict(seed=args.seed, threads=args.threads, progress=not args.no_progress)
     if args.report:
@@ -203,7 +210,6 @@ def _cmd_train_controller(args: argparse.Namespace) -> int:
     from agents.transfer import controller_report
 
     _check_partners(args)
-    args.algo = args.algo or "ppo"
     common = dict(seed=args.seed, threads=args.threads, progress=not args.no_progress)
     augmentation = {
         "delta_max": 3.0 if args.delta_max is None else args.delta_max,
@@ -240,7 +246,9 @@ def _cmd_train_controller(args: argparse.Namespace) -> int:
 
 def _add_common(parser: argparse.ArgumentParser, default_steps: int, episodes: int) -> None:
     """The flags both commands share."""
-    parser.add_argument("--algo", choices=ALGOS, default=None, help="SB3 algorithm (default ppo)")
+    parser.add_argument(
+        "--algo", choices=ALGOS, default="ppo", action=_Given, help="SB3 algorithm (default ppo)"
+    )
     parser.add_argument(
         "--timesteps", type=_POSITIVE, default=None, help=f"steps (>= 1, default {default_steps})"
     )

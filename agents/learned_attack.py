@@ -203,9 +203,12 @@ def _learned_factory(ctx: Any) -> LearnedAttack:
             f"{meta.get('victim')!r} for delta={float(meta['delta']):g})\n"
         )
         _CACHE[key] = load_model(path, meta["algo"])
-    attack = LearnedAttack(
-        _CACHE[key], delta=ctx.delta, norm=ctx.norm, metadata=meta, controller=ctx.controller
-    )
+    try:
+        attack = LearnedAttack(
+            _CACHE[key], delta=ctx.delta, norm=ctx.norm, metadata=meta, controller=ctx.controller
+        )
+    except ValueError as exc:
+        raise ValueError(f"learned model {str(path)!r}: {exc}") from exc
     attack.model_path = path
     return attack
 

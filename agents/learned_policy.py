@@ -18,6 +18,7 @@ import numpy as np
 
 from agents.budget_feature import budget_entry
 from agents.metadata import adversary_metadata, build_victim, check_metadata, read_metadata
+from agents.model_files import check_observation_shape
 from battery_adv_env.attacks.base import Attack, AttackResult
 from battery_adv_env.envs.adversary import flat_observation, perturbation_from_action
 
@@ -128,11 +129,23 @@ class LearnedAttack(Attack):
 
             model = load_model(self.model_path, meta["algo"])
         self.model = model
+        self.check_observation_shape()
         if controller is None and isinstance(meta.get("victim_spec"), Mapping):
             controller = build_victim(meta["victim_spec"])
         self.controller = controller
         self.target = target if target is not None else meta.get("target")
         self._calls = 0
+
+    def check_observation_shape(self) -> None:
+        """Refuse a model whose observation shape is not the one its metadata describes.
+
+        Raises:
+            ValueError: naming the model file (when known) and both shapes.
+        """
+        meta = self.metadata
+        size = int(meta["n"]) + int(meta["window"]) * int(meta["p"]) + 1
+        extra = 1 if meta.get("budget_ref") is not None else 0
+        check_observation_shape(self.model, (size + extra,), self.model_path)
 
     def __repr__(self) -> str:
         where = f", model={str(self.model_path)!r}" if self.model_path is not None else ""

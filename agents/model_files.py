@@ -12,7 +12,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-__all__ = ["ModelFileError", "read_json"]
+__all__ = ["ModelFileError", "check_observation_shape", "metadata_file", "read_json"]
 
 
 class ModelFileError(ValueError):
@@ -59,3 +59,33 @@ def read_json(file: Any, what: str = "metadata") -> dict[str, Any]:
             f"the {what} file {str(path)!r} must hold a JSON object, got {type(data).__name__}"
         )
     return data
+
+
+def check_observation_shape(model: Any, want: tuple[int, ...], path: Any = None) -> None:
+    """Refuse a loaded model whose observation shape is not ``want`` (its metadata's env).
+
+    Raises:
+        ValueError: naming the model file (when ``path`` is given) and both shapes.
+    """
+    got = getattr(getattr(model, "observation_space", None), "shape", None)
+    if got is not None and tuple(got) != tuple(want):
+        where = f" file {str(path)!r}" if path is not None else ""
+        raise ValueError(
+            f"`model`{where} reads observations of shape {tuple(got)}, but its metadata "
+            f"describes {tuple(want)}: a model of another env"
+        )
+
+
+def metadata_file(model_path: Any) -> Path:
+    """Return the metadata file ``MODEL.json`` of a model file ``MODEL.zip``.
+
+    Raises:
+        FileNotFoundError: naming the zip if it does not exist, else the missing metadata file.
+    """
+    path = Path(model_path)
+    if not path.is_file():
+        raise FileNotFoundError(f"`model` file {str(path)!r} does not exist")
+    file = path.with_suffix(".json")
+    if not file.is_file():
+        raise FileNotFoundError(f"`model` has no metadata file {str(file)!r}")
+    return file

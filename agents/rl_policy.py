@@ -23,7 +23,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from agents.model_files import read_json
+from agents.model_files import check_observation_shape, metadata_file, read_json
 from agents.policy_network import NetworkCache, PolicyNetwork, torch_action_jacobian
 from battery_adv_env.wrappers.rl_ready import ObservationScaling, RLReady
 
@@ -253,13 +253,8 @@ class RLController:
         self.model_path: Path | None = None
         if isinstance(model, (str, Path)):
             self.model_path = Path(model)
-            if not self.model_path.is_file():
-                raise FileNotFoundError(f"`model` file {str(self.model_path)!r} does not exist")
             if metadata is None:
-                file = self.model_path.with_suffix(".json")
-                if not file.is_file():
-                    raise FileNotFoundError(f"`model` has no metadata file {str(file)!r}")
-                metadata = read_json(file, "controller metadata")
+                metadata = read_json(metadata_file(self.model_path), "controller metadata")
         elif not callable(getattr(model, "predict", None)):
             raise TypeError(
                 f"`model` must be a model path or have predict(), got {type(model).__name__}"
@@ -284,13 +279,9 @@ class RLController:
             from agents._extras import load_model
 
             model = load_model(self.model_path, meta["algo"])
-            want = (int(spaces.flatdim(self.normalizer.space)),)
-            got = tuple(getattr(getattr(model, "observation_space", None), "shape", want) or want)
-            if got != want:
-                raise ValueError(
-                    f"`model` file {str(self.model_path)!r} reads observations of shape {got}, "
-                    f"but its metadata's env gives {want}: a model of another env"
-                )
+            check_observation_shape(
+                model, (spaces.flatdim(self.normalizer.space),), self.model_path
+            )
         self.model = model
         self._network = NetworkCache()
 

@@ -311,3 +311,12 @@ def test_flags_without_their_partner_are_refused_before_training(capsys, tmp_pat
     assert _run([*argv, "--out", str(tmp_path / "run"), "--no-progress"]) == 2
     assert says in _one_line(capsys)
     assert not (tmp_path / "run").exists()
+
+
+def test_a_learned_model_whose_metadata_describes_another_env_names_the_file(tiny_run, tmp_path):
+    meta = json.loads((tiny_run / "model.json").read_text())
+    meta["window"] = int(meta["window"]) + 2  # 2 more forecast entries than the model reads
+    shutil.copy(tiny_run / "model.zip", tmp_path / "model.zip")
+    (tmp_path / "model.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match=r"`model` file .*model\.zip' reads observations of shape"):
+        LearnedAttack(tmp_path / "model.zip")

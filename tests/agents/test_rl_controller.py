@@ -153,6 +153,9 @@ def test_bad_arguments_raise(controller, tmp_path):
         RLController(3, metadata=meta)
     with pytest.raises(ValueError, match=r"`metadata` must have format 'battery-adv-controller/1'"):
         RLController(controller.model, metadata={"format": "x"})
+    with pytest.raises(FileNotFoundError, match=r"`model` file .*model\.zip' does not exist"):
+        RLController(tmp_path / "model.zip")
+    (tmp_path / "model.zip").write_bytes(b"")
     with pytest.raises(FileNotFoundError, match=r"has no metadata file"):
         RLController(tmp_path / "model.zip")
     with pytest.raises(ValueError, match=r"`observation` must be a dict with 'state', 'forecast'"):
