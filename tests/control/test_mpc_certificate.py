@@ -100,7 +100,7 @@ def test_optimal_is_never_returned_on_an_lp_infeasible_problem(method):
 
 
 @pytest.mark.parametrize("method", ["fast", "reference"])
-def test_both_solvers_infeasible_verdict_is_right_by_a_farkas_certificate(method):
+def test_both_solvers_infeasible_verdict_is_right_by_the_unboxed_lp(method):
     """Seed 4: both solvers say "infeasible" (violation 1.03) though an LP gave a positive margin.
 
     That LP left the inputs unbounded and HiGHS returned a point with inputs
