@@ -273,8 +273,11 @@ def test_reproduce_writes_its_folder_whole_with_a_manifest(tmp_path, capsys):
     argv = ["reproduce", "--out", str(out), "--datasets", "arima", "--arima-count", "2"]
     assert _run([*argv, "--no-figures", "--no-progress"]) == 0
     names = {p.name for p in out.iterdir()}
-    assert "stale.csv" not in names  # one run's files, not two runs mixed
     meta = json.loads((out / "manifest.json").read_text())
+    # another file of the folder stays, and the manifest says which files are this run's
+    assert (out / "stale.csv").read_text() == "a previous run"
+    assert "stale.csv" not in meta["files"]
+    assert set(meta["files"]) == names - {"stale.csv", "manifest.json"}
     assert meta["complete"] is True
     assert meta["command"] == "battery-adv reproduce"
     assert meta["settings"]["arima_count"] == 2
