@@ -1,9 +1,9 @@
 """Learned agents around battery-adv-env (the optional "rl" extra: SB3 and torch).
 
 * `agents.adversary`: the learned adversary, trained on `AdversaryEnv`
-  (`train_adversary`, `adversary_report`) and used as an attack (`LearnedAttack`);
+  (`train_adversary`, `report_adversaries`) and used as an attack (`LearnedAttack`);
 * `agents.controller`: the RL battery controller, the second victim
-  (`RLController`, `train_controller`, `controller_report`, `PolicyGradientAttack`);
+  (`RLController`, `train_controller`, `report_controller`, `PolicyGradientAttack`);
 * `agents.policies`: the SB3 policy classes of the adversary;
 * `ModelFileError`: a model or metadata file that exists but cannot be read.
 
@@ -22,8 +22,8 @@ __all__ = [
     "ModelFileError",
     "PolicyGradientAttack",
     "RLController",
-    "adversary_report",
-    "controller_report",
+    "report_adversaries",
+    "report_controller",
     "train_adversary",
     "train_controller",
 ]
@@ -34,8 +34,8 @@ _WHERE = {
     "ModelFileError": "agents.model_files",
     "PolicyGradientAttack": "agents.controller.policy_attack",
     "RLController": "agents.controller.policy",
-    "adversary_report": "agents.adversary.report",
-    "controller_report": "agents.controller.transfer",
+    "report_adversaries": "agents.adversary.report",
+    "report_controller": "agents.controller.transfer",
     "train_adversary": "agents.adversary.train",
     "train_controller": "agents.controller.training",
 }

@@ -1,7 +1,7 @@
 """Train an RL battery controller and measure how the forecast attacks transfer to it.
 
 CleanRL-style: the settings are the fields of `Args` (numbers are checked
-when parsed); the work is done by `agents.controller.transfer.controller_report`
+when parsed); the work is done by `agents.controller.transfer.report_controller`
 (``train_controller``, then ``transfer_table``), the same code as
 ``battery-adv train-controller --report``.
 
@@ -56,9 +56,9 @@ def main(args: Args) -> dict:
     import torch
 
     torch.set_num_threads(1)
-    from agents.controller.transfer import controller_report
+    from agents.controller.transfer import report_controller
 
-    report = controller_report(
+    report = report_controller(
         args.out,
         model=args.model,
         timesteps=args.timesteps,

@@ -2,7 +2,7 @@
 
 CleanRL-style: the settings are the fields of `Args` (numbers are checked
 when parsed, as ``battery-adv`` does); the work is done by
-`agents.adversary.train.train_adversary` / `agents.adversary.report.adversary_report`, the
+`agents.adversary.train.train_adversary` / `agents.adversary.report.report_adversaries`, the
 same code as ``battery-adv train-adversary``.
 
     python examples/train_adversary.py --timesteps 120000
@@ -77,11 +77,11 @@ def main(args: Args) -> dict:
     import torch
 
     torch.set_num_threads(1)
-    from agents.adversary.report import adversary_report
+    from agents.adversary.report import report_adversaries
     from agents.adversary.train import train_adversary
 
     if args.report:
-        report = adversary_report(args.out, data_path=args.data, seed=args.seed, algo=args.algo)
+        report = report_adversaries(args.out, data_path=args.data, seed=args.seed, algo=args.algo)
         print(report["markdown"])
         return {"rows": report["rows"]}
     result = train_adversary(

@@ -4,7 +4,7 @@
 ARIMA and PJM, where the optimum ``delta^2 lambda1`` is known; max u
 against the box-constrained MPC next to the gradient attack; and the
 sequential adversaries against the re-planning MPC next to the white-box
-closed-loop attack); `adversary_report` trains and compares them,
+closed-loop attack); `report_adversaries` trains and compares them,
 `render_report` writes the table.
 """
 
@@ -20,7 +20,7 @@ from agents.adversary.train import train_adversary
 from agents.policies import CONV_CHOICE_POLICY_PATH
 from battery_adv_env._validation import check_nonnegative_int, check_positive_int
 
-__all__ = ["REPORT_SETTINGS", "adversary_report", "render_report"]
+__all__ = ["REPORT_SETTINGS", "render_report", "report_adversaries"]
 
 #: Training steps of the max-u settings ("peak" map, two envs), within 10 minutes on two cores:
 #: `ConvChoicePolicy` (a categorical choice of the bump's time, its logits a convolution's
@@ -31,7 +31,7 @@ PEAK_TIMESTEPS = 40_000
 #: The max-u settings' PPO: the conv choice policy, 128 steps per env and update (256 in all).
 _PEAK_HYPERPARAMS = {"policy": CONV_CHOICE_POLICY_PATH, "n_steps": 128}
 
-#: The settings of `adversary_report`.
+#: The settings of `report_adversaries`.
 REPORT_SETTINGS: dict[str, ReportSetting] = {
     "arima-lqr-cost": ReportSetting(
         "arima-lqr-cost",
@@ -120,7 +120,7 @@ REPORT_SETTINGS: dict[str, ReportSetting] = {
 }
 
 
-def adversary_report(
+def report_adversaries(
     out: Any = "results/adversary",
     *,
     settings: Sequence[str] | None = None,
@@ -139,7 +139,7 @@ def adversary_report(
     then `compare_attacks` on the
     held-out series (`compare_sequential` on the paper's series for the
     sequential settings, one row per budget). Writes
-    ``out/adversary_report.md`` and ``.json``.
+    ``out/report_adversaries.md`` and ``.json``.
 
     Args:
         out: the output directory.
@@ -184,11 +184,11 @@ def adversary_report(
         if getattr(result, "curve_path", None) is not None:
             curves[name] = result.curve_path
     markdown = render_report(rows, curves, relative_to=out)
-    (out / "adversary_report.md").write_text(markdown, encoding="utf-8")
-    (out / "adversary_report.json").write_text(
+    (out / "report_adversaries.md").write_text(markdown, encoding="utf-8")
+    (out / "report_adversaries.json").write_text(
         json.dumps(rows, indent=2, default=float) + "\n", encoding="utf-8"
     )
-    files = {"markdown": out / "adversary_report.md", "json": out / "adversary_report.json"}
+    files = {"markdown": out / "report_adversaries.md", "json": out / "report_adversaries.json"}
     return {"rows": rows, "markdown": markdown, "files": {**files, **curves}}
 
 
@@ -218,7 +218,7 @@ def _train(
 def render_report(
     rows: Sequence[Mapping[str, Any]], curves: Mapping[str, Path], *, relative_to: Path
 ) -> str:
-    """Return the Markdown table and curve links of `adversary_report`'s rows.
+    """Return the Markdown table and curve links of `report_adversaries`'s rows.
 
     Args:
         rows: the rows of `compare_attacks` or `compare_sequential` with

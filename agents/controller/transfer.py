@@ -3,7 +3,7 @@
 `transfer_table` runs receding-horizon episodes under `ForecastAttack` with
 the attacks of `battery_adv_env.attacks` (random, Theorem 1's cost direction,
 the MPC's gradient attacks used as a surrogate) and the white-box
-`PolicyGradientAttack`; `controller_report` trains (or loads) the controller
+`PolicyGradientAttack`; `report_controller` trains (or loads) the controller
 and writes the table.
 """
 
@@ -25,7 +25,7 @@ from battery_adv_env.attacks.base import Attack
 __all__ = [
     "TRANSFER_ATTACKS",
     "VICTIM_LABELS",
-    "controller_report",
+    "report_controller",
     "transfer_markdown",
     "transfer_table",
 ]
@@ -124,7 +124,7 @@ def transfer_table(
     return pd.DataFrame(rows)
 
 
-def controller_report(
+def report_controller(
     out: Any = "results/rl_victim",
     *,
     model: Any = None,

@@ -31,7 +31,7 @@ def policy_victims(models: Mapping[str, Any]) -> dict[str, dict[str, RLControlle
     file is None are left out.
 
     Returns:
-        ``{dataset: {label: RLController}}`` for `robustness_report`'s ``policies``.
+        ``{dataset: {label: RLController}}`` for `report_robustness`'s ``policies``.
 
     Raises:
         ValueError: if a model was trained on an env the report has no windows for.

@@ -145,7 +145,7 @@ def _check_partners(args: argparse.Namespace) -> None:
 
 
 def _cmd_train_adversary(args: argparse.Namespace) -> int:
-    from agents.adversary.report import adversary_report
+    from agents.adversary.report import report_adversaries
     from agents.adversary.train import train_adversary
 
     _check_partners(args)
@@ -155,7 +155,7 @@ def _cmd_train_adversary(args: argparse.Namespace) -> int:
         from battery_adv_env.evaluation.results_dir import flag_settings, results_dir
 
         with results_dir(args.out, "battery-adv train-adversary", flag_settings(args)) as work:
-            report = adversary_report(
+            report = report_adversaries(
                 work,
                 settings=args.settings,
                 timesteps=args.timesteps,
@@ -207,7 +207,7 @@ def _teacher_run(args: argparse.Namespace) -> int:
 
 def _cmd_train_controller(args: argparse.Namespace) -> int:
     from agents.controller.training import train_controller
-    from agents.controller.transfer import controller_report
+    from agents.controller.transfer import report_controller
 
     _check_partners(args)
     common = dict(seed=args.seed, threads=args.threads, progress=not args.no_progress)
@@ -219,7 +219,7 @@ def _cmd_train_controller(args: argparse.Namespace) -> int:
         from battery_adv_env.evaluation.results_dir import flag_settings, results_dir
 
         with results_dir(args.out, "battery-adv train-controller", flag_settings(args)) as work:
-            report = controller_report(
+            report = report_controller(
                 work,
                 timesteps=args.timesteps,
                 algo=args.algo,

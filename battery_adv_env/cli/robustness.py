@@ -14,7 +14,7 @@ __all__ = ["add_robustness_command"]
 def _cmd_robustness(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from battery_adv_env.studies.robustness.report import robustness_report, write_robustness
+    from battery_adv_env.studies.robustness.report import report_robustness, write_robustness
     from battery_adv_env.studies.robustness.settings import RobustnessSettings
 
     if args.readme:  # before the run, not after it
@@ -48,7 +48,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
         learned_model=args.learned_model,
         progress=not args.no_progress,
     )
-    result = robustness_report(settings, policies=policies)
+    result = report_robustness(settings, policies=policies)
     from battery_adv_env.evaluation.results_dir import flag_settings, relocate, results_dir
 
     with results_dir(args.out, "battery-adv robustness", flag_settings(args)) as work:

@@ -3,10 +3,10 @@
 * `battery_adv_env.studies.paper`: Sec. IV of the paper as a preset
   (`paper_protocol`, `paper_series`) and `reproduce`, end to end (CSV, Markdown,
   JSON, the figures equivalent to Fig. 2 and 3);
-* `battery_adv_env.studies.robustness`: `robustness_report`, every controller
+* `battery_adv_env.studies.robustness`: `report_robustness`, every controller
   against every attack, open and closed loop, with certificates and detection;
 * `battery_adv_env.studies.detection`: ROC curves, AUC and detection delays
-  (`detection_study`, `detection_delays`);
+  (`study_detection`, `measure_detection_delays`);
 * `update_readme`: write a generated section between two marker lines.
 """
 
@@ -20,15 +20,15 @@ __all__ = [
     "PaperProtocol",
     "RobustnessSettings",
     "arima_set",
-    "detection_delays",
-    "detection_study",
+    "measure_detection_delays",
     "paper_protocol",
     "paper_series",
     "pjm_sliding_windows",
     "render_readme_section",
+    "report_robustness",
     "reproduce",
-    "robustness_report",
     "run_experiment",
+    "study_detection",
     "update_readme",
     "write_robustness",
 ]
@@ -40,14 +40,14 @@ _WHERE = {
     "RobustnessSettings": "battery_adv_env.studies.robustness.settings",
     "FigureFrame": "battery_adv_env.studies.panels",
     "arima_set": "battery_adv_env.studies.paper.protocol",
-    "detection_delays": "battery_adv_env.studies.detection.delays",
-    "detection_study": "battery_adv_env.studies.detection.roc",
+    "measure_detection_delays": "battery_adv_env.studies.detection.delays",
+    "study_detection": "battery_adv_env.studies.detection.roc",
     "paper_protocol": "battery_adv_env.studies.paper.protocol",
     "paper_series": "battery_adv_env.studies.paper.protocol",
     "pjm_sliding_windows": "battery_adv_env.studies.paper.protocol",
     "render_readme_section": "battery_adv_env.studies.paper.report",
     "reproduce": "battery_adv_env.studies.paper.experiment",
-    "robustness_report": "battery_adv_env.studies.robustness.report",
+    "report_robustness": "battery_adv_env.studies.robustness.report",
     "run_experiment": "battery_adv_env.studies.paper.experiment",
     "update_readme": "battery_adv_env.studies.readme",
     "write_robustness": "battery_adv_env.studies.robustness.report",

@@ -266,16 +266,16 @@ def test_train_controller_flags_are_checked_when_parsed(capsys, argv, flag, says
 
 def test_negative_seeds_raise_naming_seed(tmp_path):
     from agents.adversary.held_out import evaluate_model
-    from agents.adversary.report import adversary_report
+    from agents.adversary.report import report_adversaries
     from agents.adversary.train import train_adversary
     from agents.controller.training import train_controller
-    from agents.controller.transfer import controller_report
+    from agents.controller.transfer import report_controller
 
     calls = [
         lambda: train_adversary(timesteps=8, out=tmp_path, seed=-1),
         lambda: train_controller(timesteps=8, out=tmp_path, seed=-1),
-        lambda: adversary_report(tmp_path, seed=-1),
-        lambda: controller_report(tmp_path, seed=-1),
+        lambda: report_adversaries(tmp_path, seed=-1),
+        lambda: report_controller(tmp_path, seed=-1),
         lambda: evaluate_model(Constant(np.ones(50)), AdversaryEnv(), seed=-1),
     ]
     for call in calls:

@@ -11,13 +11,13 @@ from battery_adv_env.attacks import CostAttack, RandomAttack, StealthyCostAttack
 from battery_adv_env.control import LQRController
 from battery_adv_env.defenses import ChiSquareDetector, CusumDetector
 from battery_adv_env.envs.forecasters import DayAheadForecast
-from battery_adv_env.studies.detection.delays import detection_delays
+from battery_adv_env.studies.detection.delays import measure_detection_delays
 from battery_adv_env.studies.detection.figures import roc_figure, tradeoff_figure
 from battery_adv_env.studies.detection.roc import (
     DetectionStudy,
     auc,
-    detection_study,
     roc_curve,
+    study_detection,
     tradeoff_curve,
 )
 from battery_adv_env.studies.detection.windows import (
@@ -70,7 +70,7 @@ def study() -> tuple[DetectionStudy, dict]:
         "cost": lambda d: CostAttack(PAPER, d),
         "stealthy": lambda d: StealthyCostAttack(ctrl, d, dets["chi2"], 0.05, detection_rate=0.3),
     }
-    return detection_study(test, dets, attacks, (0.2, 20.0), n_draws=25, seed=0), dets
+    return study_detection(test, dets, attacks, (0.2, 20.0), n_draws=25, seed=0), dets
 
 
 def test_study_table_large_attacks_are_detected_and_costs_follow_theorem_1(study):
@@ -112,7 +112,7 @@ def test_detection_delays_closed_loop(study):
     )
     ctrl = LQRController(PAPER, 6)
     demand = _synthetic(2, seed=5, hours=60).realised[:, :, 0]
-    rows = detection_delays(
+    rows = measure_detection_delays(
         demand,
         ctrl,
         det,
@@ -131,13 +131,13 @@ def test_detection_delays_closed_loop(study):
     none = rows[rows["attack"] == "none"]
     assert (none["cost_increase_pct"].abs() < 1e-9).all()
     with pytest.raises(ValueError, match="`onset` must be < `episode_length`=40"):
-        detection_delays(demand, ctrl, det, {}, (1.0,), episode_length=40, onset=40)
+        measure_detection_delays(demand, ctrl, det, {}, (1.0,), episode_length=40, onset=40)
 
 
 def test_study_rejects_mismatched_windows(study):
     _, dets = study
     with pytest.raises(ValueError, match=r"`detectors\['chi2'\]` window 24 must be the horizon 48"):
-        detection_study(_synthetic(2, 0, hours=48), {"chi2": dets["chi2"]}, {}, (1.0,))
+        study_detection(_synthetic(2, 0, hours=48), {"chi2": dets["chi2"]}, {}, (1.0,))
 
 
 def test_paper_windows_with_their_history(pjm_dir):

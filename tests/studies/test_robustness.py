@@ -6,7 +6,7 @@ import pytest
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.cli.robustness import add_robustness_command
 from battery_adv_env.studies.detection.roc import auc
-from battery_adv_env.studies.robustness.report import robustness_report, write_robustness
+from battery_adv_env.studies.robustness.report import report_robustness, write_robustness
 from battery_adv_env.studies.robustness.settings import RobustnessSettings
 from battery_adv_env.studies.robustness.sweep import detection_aucs, fit_detector
 
@@ -46,7 +46,7 @@ def report():
         steps=2,
         progress=False,
     )
-    return robustness_report(
+    return report_robustness(
         settings, policies={"arima": {"myopic": _Myopic(proto.u_min, proto.u_max)}}
     )
 
@@ -218,7 +218,7 @@ def test_a_policy_victim_runs_the_episodes_of_the_controller_it_wraps():
 
 def test_the_report_takes_policies_and_writes_the_tradeoff(report, tmp_path):
     with pytest.raises(ValueError, match="`policies` must be keyed by datasets"):
-        robustness_report(
+        report_robustness(
             RobustnessSettings(datasets=("arima",), progress=False), policies={"pjm": {"x": None}}
         )
     rows = report.rows[report.rows["controller"] == "myopic"]
@@ -275,14 +275,14 @@ def test_the_readme_summary_is_written_between_its_markers(report, tmp_path):
 def test_bad_report_arguments_get_typed_errors_naming_them(kwargs, error, match):
     policies = kwargs.pop("policies", None)
     with pytest.raises(error, match=match):
-        robustness_report(
+        report_robustness(
             RobustnessSettings(datasets=("arima",), progress=False, **kwargs), policies=policies
         )
 
 
 def test_write_robustness_refuses_what_is_not_a_result(tmp_path):
     with pytest.raises(
-        TypeError, match=r"`result` must be a RobustnessResult \(of robustness_report\), got str"
+        TypeError, match=r"`result` must be a RobustnessResult \(of report_robustness\), got str"
     ):
         write_robustness("not a result", tmp_path)
     assert list(tmp_path.iterdir()) == []

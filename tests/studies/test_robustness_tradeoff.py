@@ -9,7 +9,7 @@ import pytest
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.attacks import CostAttack, RandomAttack, StealthyCostAttack
 from battery_adv_env.control import LQRController
-from battery_adv_env.studies.detection.roc import detection_study
+from battery_adv_env.studies.detection.roc import study_detection
 from battery_adv_env.studies.detection.windows import DetectionData
 from battery_adv_env.studies.paper.protocol import paper_series
 from battery_adv_env.studies.robustness.sweep import fit_detector
@@ -45,7 +45,7 @@ def _by_attack(frame: pd.DataFrame, column: str) -> pd.DataFrame:
 
 
 def test_it_is_detection_study_with_the_costs_in_closed_form(small):
-    """Same seeds, same protocol: the table of detection_study with one plan per forecast."""
+    """Same seeds, same protocol: the table of study_detection with one plan per forecast."""
     deltas = [0.5, 3.0]
     ours = small.set_index(["attack", "delta"])
     values = np.asarray(paper_series("arima").values, dtype=float)[..., None]
@@ -56,7 +56,7 @@ def test_it_is_detection_study_with_the_costs_in_closed_form(small):
         "cost": lambda d: CostAttack(ctrl.system, d),
         "stealthy": lambda d: StealthyCostAttack(ctrl, d, det, 0.05),
     }
-    ref = detection_study(data, {"chi2": det}, attacks, deltas, n_draws=3, seed=0)
+    ref = study_detection(data, {"chi2": det}, attacks, deltas, n_draws=3, seed=0)
     ref = ref.table.set_index(["attack", "delta"]).loc[ours.index]
     for col in ("detection_rate", "auc", "threshold", "n"):
         np.testing.assert_array_equal(ours[col], ref[col], err_msg=col)

@@ -4,7 +4,7 @@ import pandas as pd
 import pytest
 
 from battery_adv_env.studies.panels import FigureFrame, check_view
-from battery_adv_env.studies.robustness.report import robustness_report
+from battery_adv_env.studies.robustness.report import report_robustness
 from battery_adv_env.studies.robustness.settings import FALSE_ALARM_RATE, RobustnessSettings
 
 
@@ -50,7 +50,7 @@ def test_robustness_settings_defaults_and_budgets():
         [("learned", "no learned_model given")],
     )
     with pytest.raises(TypeError, match="`settings` must be a RobustnessSettings"):
-        robustness_report({"datasets": ["arima"]})
+        report_robustness({"datasets": ["arima"]})
 
 
 @pytest.mark.parametrize(

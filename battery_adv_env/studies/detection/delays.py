@@ -28,7 +28,7 @@ from battery_adv_env.envs.forecasters import DayAheadForecast
 from battery_adv_env.wrappers.forecast_attack import ForecastAttack
 from battery_adv_env.wrappers.forecast_detection import ForecastDetection
 
-__all__ = ["detection_delays", "run_detected_episode"]
+__all__ = ["measure_detection_delays", "run_detected_episode"]
 
 
 class _FromStep(Attack):
@@ -112,7 +112,7 @@ def run_detected_episode(
     return {"alarms": np.array(alarms), "scores": np.array(scores), "cost": cost}
 
 
-def detection_delays(
+def measure_detection_delays(
     demands: Any,
     controller: LQRController,
     detector: Detector,

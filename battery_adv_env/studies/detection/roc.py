@@ -1,6 +1,6 @@
 """Detection studies: ROC curves and AUC per attack x budget, the cost-detection trade-off, delays.
 
-Open loop (`detection_study`): for every window of a `DetectionData` and each
+Open loop (`study_detection`): for every window of a `DetectionData` and each
 of ``n_draws`` clean day-ahead forecasts ``F`` (seeded), every attack
 tampers with ``F``; each detector scores the clean and the tampered
 forecasts (against the realised window, or its history). The clean scores
@@ -33,7 +33,7 @@ from battery_adv_env.envs.forecasters import DayAheadForecast
 from battery_adv_env.studies.detection.windows import DetectionData
 from battery_adv_env.system import InputDrivenSystem
 
-__all__ = ["DetectionStudy", "auc", "detection_study", "roc_curve", "tradeoff_curve"]
+__all__ = ["DetectionStudy", "auc", "roc_curve", "study_detection", "tradeoff_curve"]
 
 AttackFactory = Callable[[float], Attack]
 
@@ -86,7 +86,7 @@ def _auc_se(a: float, n_neg: int, n_pos: int) -> float:
 
 @dataclass(frozen=True)
 class DetectionStudy:
-    """What `detection_study` returns.
+    """What `study_detection` returns.
 
     Attributes:
         table: one row per (detector, attack, delta): "auc", "auc_se",
@@ -120,7 +120,7 @@ def _evidence(det: Detector, data: DetectionData, i: int, n: int) -> np.ndarray:
     return np.repeat(src[None], n, axis=0)
 
 
-def detection_study(
+def study_detection(
     data: DetectionData,
     detectors: Mapping[str, Detector],
     attacks: Mapping[str, AttackFactory],

@@ -2,5 +2,5 @@
 
 `sweep` (the open-loop rows with certificates and detection), `replanning` (the
 closed-loop rows), `tradeoff` (the price of stealth), `table` / `summary` /
-`figures` (what is written), `report` (`robustness_report`, `write_robustness`).
+`figures` (what is written), `report` (`report_robustness`, `write_robustness`).
 """

@@ -1,4 +1,4 @@
-"""`robustness_report`: every controller against every attack (`battery-adv robustness`).
+"""`report_robustness`: every controller against every attack (`battery-adv robustness`).
 
 It runs, per dataset (PJM, ARIMA) and window set (the paper's, held-out):
 
@@ -49,7 +49,7 @@ from battery_adv_env.studies.robustness.sweep import (
 )
 from battery_adv_env.studies.robustness.table import aggregate, markdown_table
 
-__all__ = ["robustness_report", "stealthy_spec", "write_robustness"]
+__all__ = ["report_robustness", "stealthy_spec", "write_robustness"]
 
 
 def _stealthy_factory(ctx: AttackContext, detector: Any, false_alarm_rate: float) -> Any:
@@ -158,7 +158,7 @@ def _window_set(name: str, windows: str, settings: RobustnessSettings) -> Any:
     return held_out_series(name, settings.held_out, data_path=settings.data_path)
 
 
-def robustness_report(
+def report_robustness(
     settings: RobustnessSettings | None = None,
     *,
     policies: Mapping[str, Mapping[str, Any]] | None = None,
@@ -268,7 +268,7 @@ def write_robustness(
 
     if not isinstance(result, RobustnessResult):
         raise TypeError(
-            "`result` must be a RobustnessResult (of robustness_report), "
+            "`result` must be a RobustnessResult (of report_robustness), "
             f"got {type(result).__name__}"
         )
 

@@ -1,6 +1,6 @@
 """`RobustnessSettings`: the settings of the robustness report, made once and passed down.
 
-`robustness_report` takes one `RobustnessSettings` (the command line builds it
+`report_robustness` takes one `RobustnessSettings` (the command line builds it
 from its flags) and hands it, or the values it holds, down to each part (the
 open-loop sweep, the closed loop, the policies, the trade-off), so no part goes
 back up to fetch a setting.
@@ -56,7 +56,7 @@ def _check_names(value: Any, name: str) -> tuple[str, ...]:
 
 @dataclass(frozen=True)
 class RobustnessSettings:
-    """What the robustness report runs (see `robustness_report`).
+    """What the robustness report runs (see `report_robustness`).
 
     Attributes:
         datasets: "pjm" and/or "arima" (default both, PJM first).

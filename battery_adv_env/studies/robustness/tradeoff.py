@@ -7,7 +7,7 @@ at the threshold of ``false_alarm_rate``. For each window ``S`` and each of
 a fresh direction per forecast), "cost" (`CostAttack`, Theorem 1) and
 "stealthy" (`StealthyCostAttack` against the detector, solved once per window
 on its load: the scale of PJM's relative residual) add ``d`` to ``F``.
-This is `detection_study`'s protocol (same seeds: same forecasts, draws and
+This is `study_detection`'s protocol (same seeds: same forecasts, draws and
 scores) with the LQR's costs in closed form, not one plan per forecast:
 ``J(u*(F); S) = J(u*(S); S) + e' Psi e`` with ``e = F - S`` (Eq. 7), so the
 increase of ``F + d`` over ``F`` is ``(e + d)' Psi (e + d) - e' Psi e``; the
@@ -63,7 +63,7 @@ def _deltas(dataset: str, deltas: Any) -> np.ndarray:
 
 
 def _attacks(ctrl: LQRController, detector: Any, alpha: float, beta: Any, seed: int) -> dict:
-    """By attack name, ``delta -> Attack`` (the factories of `detection_study`)."""
+    """By attack name, ``delta -> Attack`` (the factories of `study_detection`)."""
     from battery_adv_env.attacks import StealthyCostAttack
 
     return {
@@ -86,7 +86,7 @@ def _study(
     data: DetectionData, detector: Any, made: dict[tuple[str, float], Attack], *,
     ctrl: LQRController, n_draws: int, alpha: float, seed: int,
 ) -> tuple[pd.DataFrame, np.ndarray, dict[tuple[str, float], np.ndarray]]:  # fmt: skip
-    """`detection_study`'s table for one detector, with the LQR's costs in closed form.
+    """`study_detection`'s table for one detector, with the LQR's costs in closed form.
 
     Also returns the clean scores and, by (attack, delta), the tampered ones (for ROC curves).
     """
