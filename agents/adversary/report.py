@@ -139,7 +139,7 @@ def report_adversaries(
     then `compare_attacks` on the
     held-out series (`compare_sequential` on the paper's series for the
     sequential settings, one row per budget). Writes
-    ``out/report_adversaries.md`` and ``.json``.
+    ``out/adversary_report.md`` and ``.json``.
 
     Args:
         out: the output directory.
@@ -184,11 +184,11 @@ def report_adversaries(
         if getattr(result, "curve_path", None) is not None:
             curves[name] = result.curve_path
     markdown = render_report(rows, curves, relative_to=out)
-    (out / "report_adversaries.md").write_text(markdown, encoding="utf-8")
-    (out / "report_adversaries.json").write_text(
+    (out / "adversary_report.md").write_text(markdown, encoding="utf-8")
+    (out / "adversary_report.json").write_text(
         json.dumps(rows, indent=2, default=float) + "\n", encoding="utf-8"
     )
-    files = {"markdown": out / "report_adversaries.md", "json": out / "report_adversaries.json"}
+    files = {"markdown": out / "adversary_report.md", "json": out / "adversary_report.json"}
     return {"rows": rows, "markdown": markdown, "files": {**files, **curves}}
 
 

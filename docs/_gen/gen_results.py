@@ -23,7 +23,7 @@ RESULTS = DOCS / "results"
 TITLES = {
     "report.md": "Paper reproduction (Sec. IV)",
     "robustness/robustness.md": "Robustness report, every row",
-    "adversary/report_adversaries.md": "Learned adversaries",
+    "adversary/adversary_report.md": "Learned adversaries",
     "rl_victim/rl_victim_report.md": "An RL controller as a victim",
     "bench.md": "Benchmarks",
 }
@@ -34,7 +34,7 @@ COMMANDS = {
     "robustness/robustness.md": "battery-adv robustness --out docs/results/robustness --json "
     "--closed-loop --rl-model ... --rl-adv-model ... --learned-model ... "
     "--readme docs/robustness.md",
-    "adversary/report_adversaries.md": "battery-adv train-adversary --report --out "
+    "adversary/adversary_report.md": "battery-adv train-adversary --report --out "
     "docs/results/adversary",
     "rl_victim/rl_victim_report.md": "battery-adv train-controller --report --timesteps 100000 "
     "--out docs/results/rl_victim",
