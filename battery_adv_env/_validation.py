@@ -18,6 +18,7 @@ __all__ = [
     "as_matrix",
     "as_real_array",
     "as_time_major",
+    "check_bool",
     "check_n_jobs",
     "check_nonnegative",
     "check_nonnegative_int",
@@ -188,6 +189,21 @@ def as_time_major(value: Any, name: str, horizon: int | None, dim: int) -> np.nd
     if arr.shape[0] == 0:
         raise ValueError(f"`{name}` must have at least one time step, got shape {arr.shape}")
     return arr
+
+
+def check_bool(value: Any, name: str) -> bool:
+    """Return ``value`` if it is a bool (an int such as 0 or 1 is not).
+
+    Raises:
+        TypeError: otherwise, naming ``name`` and echoing the value.
+
+    Example:
+        >>> check_bool(True, "closed_loop")
+        True
+    """
+    if not isinstance(value, bool):
+        raise TypeError(f"`{name}` must be a bool, got {value!r}")
+    return value
 
 
 def check_positive_int(value: Any, name: str) -> int:

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from battery_adv_env._validation import (
+    check_bool,
     check_n_jobs,
     check_nonnegative_int,
     check_positive_int,
@@ -39,12 +40,6 @@ __all__ = ["METHODS", "AttackSettings", "RunSettings", "bundle_or_default"]
 
 #: The gradient attacks' methods.
 METHODS = ("fgsm", "pgd", "adam")
-
-
-def _check_bool(value: Any, name: str) -> bool:
-    if not isinstance(value, bool):
-        raise TypeError(f"`{name}` must be a bool, got {value!r}")
-    return value
 
 
 @dataclass(frozen=True)
@@ -111,7 +106,7 @@ class AttackSettings:
             raise TypeError(f"`options` must be a mapping, got {self.options!r}")
         else:
             set_(self, "options", dict(self.options))
-        _check_bool(self.allow_import, "allow_import")
+        check_bool(self.allow_import, "allow_import")
         set_(self, "seed", check_nonnegative_int(self.seed, "seed"))
 
     def factory_options(self, setting: str = "open_loop") -> dict[str, Any]:
@@ -180,7 +175,7 @@ class RunSettings:
             set_(self, "chunk_size", check_positive_int(self.chunk_size, "chunk_size"))
         if not isinstance(self.progress, (bool, str)):
             raise TypeError(f"`progress` must be a bool or a string, got {self.progress!r}")
-        _check_bool(self.keep_arrays, "keep_arrays")
+        check_bool(self.keep_arrays, "keep_arrays")
 
 
 def bundle_or_default(value: Any, kind: type, name: str) -> Any:

@@ -23,6 +23,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from battery_adv_env._validation import (
+    check_bool,
     check_nonnegative,
     check_nonnegative_int,
     check_positive_int,
@@ -37,12 +38,6 @@ __all__ = ["DATASETS", "FALSE_ALARM_RATE", "RobustnessSettings"]
 DATASETS = ("pjm", "arima")
 #: The false-alarm rate of the stealthy attack's detector constraint (and of the trade-off).
 FALSE_ALARM_RATE = 0.05
-
-
-def _check_bool(value: Any, name: str) -> bool:
-    if not isinstance(value, bool):
-        raise TypeError(f"`{name}` must be a bool, got {value!r}")
-    return value
 
 
 def _check_names(value: Any, name: str) -> tuple[str, ...]:
@@ -130,7 +125,7 @@ class RobustnessSettings:
         ):
             raise TypeError(f"`learned_model` must be a path or None, got {self.learned_model!r}")
         for name in ("closed_loop", "tradeoff", "progress"):
-            _check_bool(getattr(self, name), name)
+            check_bool(getattr(self, name), name)
 
     def protocol(self, dataset: str) -> DatasetProtocol:
         """Return the dataset's protocol (power box, budgets), with ``budgets`` if given."""
