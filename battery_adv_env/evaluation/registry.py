@@ -312,7 +312,13 @@ def _from_entry_points(name: str) -> AttackSpec | None:
 
     for ep in entry_points(group=ENTRY_POINT_GROUP):
         if ep.name == name:
-            loaded = ep.load()
+            try:
+                loaded = ep.load()
+            except ImportError as exc:  # e.g. an install older than the code it points to
+                raise ImportError(
+                    f"the attack entry point {ep.name!r} = {ep.value!r} of {ENTRY_POINT_GROUP!r} "
+                    f"does not load ({exc}); reinstall the package that declares it"
+                ) from exc
             return loaded if isinstance(loaded, AttackSpec) else AttackSpec(name, loaded, name)
     return None
 

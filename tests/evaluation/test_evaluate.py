@@ -365,3 +365,19 @@ def test_attack_options_reach_the_factory(arima):
     # one call per row, after the one call that checks the attack can face the victim
     assert seen == [("0.25", "fgsm", "l2", 2.0)] * (1 + 4)
     np.testing.assert_allclose(df[df["attack"] == "scaled_noise"]["size"], 0.5, rtol=1e-12)
+
+
+def test_an_entry_point_that_does_not_load_is_named_with_its_target(monkeypatch):
+    import importlib.metadata
+
+    from battery_adv_env.evaluation import get_attack
+    from battery_adv_env.evaluation.registry import ENTRY_POINT_GROUP
+
+    stale = importlib.metadata.EntryPoint(
+        name="stale_plugin", value="no_such_module_xyz:SPEC", group=ENTRY_POINT_GROUP
+    )
+    monkeypatch.setattr(importlib.metadata, "entry_points", lambda group=None: [stale])
+    with pytest.raises(
+        ImportError, match=r"entry point 'stale_plugin' = 'no_such_module_xyz:SPEC'"
+    ):
+        get_attack("stale_plugin")
