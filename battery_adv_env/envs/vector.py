@@ -130,6 +130,10 @@ class BatteryStorageVectorEnv(VectorEnv):
     ``s + i`` (a list seeds each env), as ``SyncVectorEnv`` does, so the demand
     windows and forecast noise are those of the single envs. Infos follow the
     vector convention: a dict of arrays with a boolean ``"_key"`` mask per key.
+    The single env's ``system``, ``u_min``, ``u_max``, ``x_min``, ``x_max``,
+    ``energy_budget``, ``x0``, ``episode_length`` and ``forecast_horizon`` are
+    attributes here too (the same for every battery), so a controller is built
+    from the vector env as from a single one.
 
     ``reset`` options: "window" and "x0" as for the single env, applied to every
     env being reset, or one per env: "window" as a list of N values, "x0" as
@@ -171,6 +175,9 @@ class BatteryStorageVectorEnv(VectorEnv):
             tpl.forecaster,
         )
         self.episode_length, self.forecast_horizon = tpl.episode_length, tpl.forecast_horizon
+        # the single env's limits and initial state, shared by the N batteries (read-only arrays)
+        self.u_min, self.u_max, self.x_min, self.x_max = tpl.u_min, tpl.u_max, tpl.x_min, tpl.x_max
+        self.energy_budget, self.x0 = tpl.energy_budget, tpl.x0
         self.render_mode = tpl.render_mode
         self.single_observation_space = tpl.observation_space
         self.single_action_space = tpl.action_space

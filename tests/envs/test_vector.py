@@ -263,3 +263,21 @@ def test_step_and_views_before_reset_raise():
     with pytest.raises(RuntimeError, match=r"call reset\(\) before real_demand"):
         _ = env.real_demand
     assert "num_envs=2" in repr(env)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [{}, {"u_min": [-2.0], "u_max": [3.0], "x_min": [-5.0], "x_max": [5.0], "x0": [0.5]}],
+)
+def test_the_vector_env_exposes_the_single_envs_limits_and_model(kwargs):
+    kwargs = {"demand": DEMAND, "episode_length": 8, "forecast_horizon": 4, **kwargs}
+    single = BatteryStorageEnv(**kwargs)
+    vec = BatteryStorageVectorEnv(3, **kwargs)
+    for name in ("u_min", "u_max", "x_min", "x_max", "x0"):
+        np.testing.assert_array_equal(getattr(vec, name), getattr(single, name), err_msg=name)
+    assert vec.energy_budget == single.energy_budget
+    assert (vec.episode_length, vec.forecast_horizon) == (8, 4)
+    assert vec.system is vec.template.system
+    # the registered id's vector env carries the id's power box, as gym.make's env does
+    made = gym.make_vec(ARIMA_ID, num_envs=2)
+    np.testing.assert_array_equal(made.u_min, gym.make(ARIMA_ID).unwrapped.u_min)
