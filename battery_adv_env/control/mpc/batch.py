@@ -249,8 +249,7 @@ def solve_batch(ctrl: Any, X0: np.ndarray, S: np.ndarray) -> tuple[dict[str, np.
                 ctrl._fixed, ctrl._ufixv, ctrl._trace, ctrl._opts)  # fmt: skip
         _run_kernel(prob, X0, S, a)
     # "optimal" needs the feasibility certificate too (`MPCController._accept`'s test)
-    cert = ctrl._cert
-    certified = (a["f"][:, 3] <= cert.violation_tol) & (a["f"][:, 2] <= cert.cost_limit)
+    certified = ctrl._cert.passes(a["f"][:, 3], a["f"][:, 2])
     todo = np.flatnonzero((a["i"][:, 0] != qp.CODE_OPTIMAL) | ~certified)
     plans = {int(i): ctrl.plan(X0[i], S[i]) for i in todo}
     objective = a["f"][:, 2]

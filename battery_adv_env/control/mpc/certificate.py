@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -74,6 +75,9 @@ class PlanCertificate:
         reach = ROUNDING_RANGE * scale  # inf beyond float64, not an OverflowError
         return cls(tol, lam * reach * reach, scale)
 
-    def passes(self, violation: float, cost: float) -> bool:
-        """Whether a plan of this total ``violation`` and cost ``J`` is certified."""
-        return violation <= self.violation_tol and cost <= self.cost_limit
+    def passes(self, violation: Any, cost: Any) -> Any:
+        """Whether a plan of this total ``violation`` and cost ``J`` is certified.
+
+        Elementwise for arrays of plans (a bool array), a bool for one plan.
+        """
+        return (violation <= self.violation_tol) & (cost <= self.cost_limit)
