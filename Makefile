@@ -16,19 +16,17 @@ export PIP_CONSTRAINT := $(abspath constraints.txt)
 export NO_MKDOCS_2_WARNING ?= 1
 export DISABLE_MKDOCS_2_WARNING ?= true
 
-.PHONY: demo test docs serve bench readme warmup lint typecheck format clean install
+.PHONY: demo test docs serve bench readme lint typecheck format clean install
 
 install: $(VENV)/.installed
 
-# torch==2.13.0 first (the CPU wheel on disk), then the package with every extra the tests need;
-# then the numba MPC kernels are compiled ahead of time into their on-disk cache, so the first plan()
-# of every later process loads them (well under a second) instead of compiling them (4 to 9 minutes).
-$(VENV)/.installed: pyproject.toml constraints.txt
+# torch==2.13.0 first (the CPU wheel on disk), then the package with every extra the tests need
+# (pip builds the C++ kernels of the controllers on the way, about 10 s; nothing compiles later).
+$(VENV)/.installed: pyproject.toml constraints.txt $(wildcard battery_adv_env/control/csrc/*)
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet torch==2.13.0
 	$(BIN)/python -m pip install --quiet -e ".[rl,dask,dev,bench,docs]"
-	$(BIN)/python -c "from battery_adv_env.control.mpc.controller import warm_up; print(f'MPC kernels compiled ahead of time in {warm_up():.1f} s')"
 	touch $@
 
 demo: install
@@ -42,23 +40,18 @@ readme: install
 	$(BIN)/battery-adv reproduce --out docs/results --readme README.md
 	$(BIN)/battery-adv bench --readme docs/guide/bench.md > docs/results/bench.md
 
-# The numba MPC kernels compile once (4 to 9 minutes on a fresh 2-core machine) and are cached on disk.
-warmup: install
-	$(BIN)/python -c "from battery_adv_env.control.mpc.controller import warm_up; print(f'MPC kernels ready in {warm_up():.1f} s')"
-
 test: install
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/lint-imports
 	@$(MAKE) --no-print-directory typecheck
-	@$(MAKE) --no-print-directory warmup
 	@$(MAKE) --no-print-directory docs
 	$(BIN)/python -m pytest
 
 # The site (mkdocs.yml, sources in docs/): guides, the API reference generated from the packages'
 # __all__, the examples gallery (each script run with its QUICK arguments) and the results pages
 # generated from docs/results/. --strict: any warning (a broken link or reference) fails the build.
-docs: warmup
+docs: install
 	$(BIN)/mkdocs build --strict
 
 # Preview the site at http://127.0.0.1:8000 while editing.

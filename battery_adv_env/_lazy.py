@@ -2,7 +2,7 @@
 
 A layer package lists where each of its public names is defined; the name is
 imported from that module on first access, so importing the package stays light
-(no numba, cvxpy or torch until a name that needs them is used).
+(no cvxpy or torch until a name that needs them is used).
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 Rows follow `battery_adv_env.bench`: ``{"name", "ours_ms", "reference",
 "reference_ms"}`` (medians over ``repeats`` timed runs after a warm-up run that
-compiles the numba kernels and starts the joblib workers). The goal of each
+starts the joblib workers). The goal of each
 row is in its name.
 """
 

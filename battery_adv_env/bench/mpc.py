@@ -4,8 +4,8 @@ Every row times ONE call (median over ``repeats`` with `time.perf_counter`, in
 milliseconds), ours and the reference side by side in one process, on the
 paper's scalar system (``A = C = Q = R = 1``, ``B = -1``) with ``T = 120`` and a
 PJM-like demand forecast (daily and weekly cycles plus noise, ``S ~ 10 .. 25``),
-``x0 = 1``. The numba kernels are compiled (or loaded from the cache) by a
-warm-up call outside the timed region.
+``x0 = 1``. A warm-up call outside the timed region makes the first factorisations
+(and cvxpy's compilation).
 """
 
 from __future__ import annotations
@@ -79,7 +79,7 @@ def bench_mpc(repeats: int = 200) -> list[dict]:
     for label, kw in _cases():
         fast = MPCController(system, HORIZON, constraints=MPCConstraints(**kw))
         ref = MPCController(system, HORIZON, method="reference", constraints=MPCConstraints(**kw))
-        u_fast = fast.plan(1.0, S).u  # warm-up: numba compile or cache load
+        u_fast = fast.plan(1.0, S).u  # warm-up: the first factorisation
         u_ref = ref.plan(1.0, S).u
         ours = median_ms(functools.partial(fast.plan, 1.0, S), repeats, warmup=0)
         dpp = median_ms(functools.partial(ref.plan, 1.0, S), max(1, repeats // 2), warmup=0)

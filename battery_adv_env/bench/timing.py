@@ -19,7 +19,7 @@ def median_ms(fn: Callable[[], Any], repeats: int, warmup: int = 3) -> float:
     Args:
         fn: the call to time, without arguments.
         repeats: timed calls, >= 1.
-        warmup: untimed calls before them, >= 0 (numba compilation, caches).
+        warmup: untimed calls before them, >= 0 (compilation, caches).
 
     Returns:
         The median of ``repeats`` `time.perf_counter` differences, in ms.

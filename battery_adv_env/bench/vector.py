@@ -18,7 +18,7 @@ import numpy as np
 from battery_adv_env.bench.mpc import pjm_like_forecast
 from battery_adv_env.bench.timing import median_ms
 from battery_adv_env.control import MPCConstraints
-from battery_adv_env.control.mpc.controller import MPCController, warm_up
+from battery_adv_env.control.mpc.controller import MPCController
 from battery_adv_env.system import InputDrivenSystem
 
 __all__ = ["bench_vector_env", "bench_vector_mpc"]
@@ -102,7 +102,7 @@ def bench_vector_mpc(repeats: int = 5) -> list[dict[str, Any]]:
     """MPC re-planning every step (H = 50) at N = 64: ``act_batch`` against per-env ``act``.
 
     Native: `battery_adv_env.envs.BatteryStorageVectorEnv` driven by one ``MPCController.act_batch``
-    call per vector step (N plans in one numba call). Reference:
+    call per vector step (N plans in one compiled call). Reference:
     ``SyncVectorEnv`` driven by N ``MPCController.act`` calls. Each timed call
     runs 24 vector steps.
 
@@ -117,8 +117,6 @@ def bench_vector_mpc(repeats: int = 5) -> list[dict[str, Any]]:
         >>> row["goal_env_steps_per_s"], row["reference_env_steps_per_s"] > 0.0
         (30000, True)
     """
-    warm_up()
-    warm_up()
     H, steps = 50, 24
     ctrl = MPCController(
         InputDrivenSystem.paper(), H, constraints=MPCConstraints(u_min=10.0, u_max=30.0)

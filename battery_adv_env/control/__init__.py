@@ -9,7 +9,8 @@
 * `Controller` / `Plan`: the interface every controller follows.
 
 Sub-packages: `battery_adv_env.control.mpc` (the MPC controller), `.sensitivity`
-(exact derivatives of plans), `.qp` (the numba solver kernels).
+(exact derivatives of plans), `.qp` (the solver: packed problems and the cold
+solve), `.kernels` (the compiled C++ kernels, sources in ``csrc/``).
 
 Example:
     >>> from battery_adv_env.control import LQRController
@@ -29,7 +30,6 @@ __all__ = [
     "MPCController",
     "Plan",
     "PlanBatch",
-    "warm_up",
 ]
 
 #: Where each public name is defined (imported on first access, PEP 562).
@@ -41,7 +41,6 @@ _WHERE = {
     "MPCController": "battery_adv_env.control.mpc.controller",
     "Plan": "battery_adv_env.control.base",
     "PlanBatch": "battery_adv_env.control.mpc.batch",
-    "warm_up": "battery_adv_env.control.mpc.controller",
 }
 
 __getattr__, __dir__ = lazy_exports(__name__, _WHERE, __all__)

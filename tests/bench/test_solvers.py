@@ -106,14 +106,22 @@ def test_a_box_that_leaves_a_sign_free_is_rejected_with_a_budget():
 @pytest.fixture(scope="module")
 def small_rows():
     return solvers.bench_solvers(
-        repeats=2, horizons=(8, 12), dimensions=(1, 2), dim_horizon=10, hot_horizon=8
+        repeats=2,
+        horizons=(8, 12),
+        dimensions=(1, 2),
+        dim_horizon=10,
+        hot_horizon=8,
+        moving_horizons=(8,),
     )
 
 
 def test_the_table_has_a_row_per_horizon_dimension_hot_loop_and_jacobian(small_rows):
     table = format_solver_table(small_rows)
     lines = table.splitlines()
-    body = [line for line in lines if line.startswith("| ") and not line.startswith("| problem")]
+    main_table = table.split("\n\n")[1].splitlines()  # the moving hot loops have their own
+    body = [
+        line for line in main_table if line.startswith("| ") and not line.startswith("| problem")
+    ]
     labels = [line.split(" | ")[0][2:] for line in body]
     assert labels[:4] == [
         "T=8, box+energy",
@@ -133,6 +141,14 @@ def test_the_table_has_a_row_per_horizon_dimension_hot_loop_and_jacobian(small_r
     assert "not installed" not in table
     hot = [r for r in small_rows if r["kind"] == "hot"]
     assert len(hot) == 1
+    moving = [r for r in small_rows if r["kind"] == "moving"]
+    assert [r["name"].removeprefix("hot loop ").split(", per")[0] for r in moving] == [
+        f"T=8, {base}, sigma {sigma}, 20 forecasts"
+        for base in ("inside", "crossing")
+        for sigma in (1, 3)
+    ]
+    assert {r["library"] for r in moving} == {"DAQP"}
+    assert "| T=8, crossing, sigma 3 |" in table
     assert hot[0]["loops"] == solvers.HOT_LOOPS
     assert f"median of {solvers.HOT_LOOPS} loops)" in lines[0]  # the header says what was run
 
@@ -148,7 +164,9 @@ def test_the_table_prints_the_load_recorded_by_the_run_not_the_load_now(small_ro
 
 def test_a_missing_library_says_not_installed(monkeypatch):
     monkeypatch.setitem(sys.modules, "piqp", None)  # `import piqp` raises ImportError
-    rows = solvers.bench_solvers(repeats=1, horizons=(6,), dimensions=(), hot_horizon=6)
+    rows = solvers.bench_solvers(
+        repeats=1, horizons=(6,), dimensions=(), hot_horizon=6, moving_horizons=()
+    )
     piqp_rows = [r for r in rows if r["library"] == "PIQP"]
     assert piqp_rows
     assert {r["status"] for r in piqp_rows} == {"not installed"}

@@ -7,58 +7,8 @@ from hypothesis import strategies as st
 
 from battery_adv_env import InputDrivenSystem
 from battery_adv_env.control import MPCConstraints, MPCController
-from battery_adv_env.control.qp import factor_cache as fc
+from battery_adv_env.control import qp as fc
 from tests.control.mpc_reference import constrained_instances
-
-T, N, M = 6, 1, 1
-
-
-def _keys(K):
-    cache = np.zeros(1 + K * (2 + 2 * T * M) + K * 10_000)
-    cache[0] = K
-    keys, _fac, _coup = fc.cache_slots(cache, T, N, M)
-    return keys
-
-
-def _active_set(bits, signs=None):
-    ucode = np.array(bits, dtype=np.int64).reshape(T, M)
-    gsign = np.ones((T, M)) if signs is None else np.array(signs, float).reshape(T, M)
-    return ucode, gsign
-
-
-def test_a_stored_active_set_is_found_and_a_different_one_is_not():
-    keys = _keys(2)
-    a = _active_set([0, 1, 2, 0, 0, 4])
-    s = fc.claim_slot(keys)
-    fc.store_key(keys, s, *a, True)
-    assert fc.find_slot(keys, *a, True) == s
-    # the factor depends on which entries are fixed, not on which bound holds them
-    assert fc.find_slot(keys, *_active_set([0, 2, 1, 0, 0, 3]), True) == s
-    assert fc.find_slot(keys, *_active_set([0, 0, 2, 0, 0, 4]), True) == -1
-    assert fc.find_slot(keys, *a, False) == -1  # energy row off: another factorisation
-    # the sign of a free entry in a binding energy row changes the coupling response
-    flipped = _active_set([0, 1, 2, 0, 0, 4], [-1, 1, 1, 1, 1, 1])
-    assert fc.find_slot(keys, *flipped, True) == -1
-    # ... and is irrelevant when the row does not bind, or for a fixed entry
-    fc.store_key(keys, fc.claim_slot(keys), *a, False)
-    assert fc.find_slot(keys, *flipped, False) >= 0
-    assert fc.find_slot(keys, *_active_set([0, 1, 2, 0, 0, 4], [1, -1, 1, 1, 1, 1]), True) == s
-
-
-def test_the_least_recently_used_slot_is_evicted():
-    keys = _keys(3)
-    sets = [_active_set(np.roll([1, 0, 0, 0, 0, 0], k)) for k in range(4)]
-    slot = {}
-    for k in range(3):
-        slot[k] = fc.claim_slot(keys)
-        fc.store_key(keys, slot[k], *sets[k], True)
-    assert sorted(slot.values()) == [0, 1, 2]
-    assert fc.find_slot(keys, *sets[0], True) == slot[0]  # set 0 is now the most recent
-    s = fc.claim_slot(keys)
-    assert s == slot[1]  # so set 1 goes
-    fc.store_key(keys, s, *sets[3], True)
-    assert fc.find_slot(keys, *sets[1], True) == -1
-    assert [fc.find_slot(keys, *sets[k], True) for k in (0, 2, 3)] == [slot[0], slot[2], s]
 
 
 def test_slot_count_caps_the_memory():

@@ -34,11 +34,13 @@ from battery_adv_env.control.mpc.controller import MPCController
 from battery_adv_env.system import InputDrivenSystem
 
 __all__ = [
+    "MOVING_BASES",
     "CondensedQP",
     "SolverInstance",
     "SparseQP",
     "condensed_qp",
     "energy_signs",
+    "moving_instance",
     "random_instance",
     "scalar_instance",
     "sparse_qp",
@@ -122,6 +124,37 @@ def scalar_instance(horizon: int, seed: int = 0) -> SolverInstance:
     )  # fmt: skip
 
 
+#: The moving-forecast workloads of the hot loops: a base the box never meets, one crossing it.
+MOVING_BASES = ("inside", "crossing")
+
+
+def moving_instance(horizon: int, base: str, sigma: float, seed: int = 0) -> SolverInstance:
+    """A hot-loop workload: the paper's system, box [10, 30], budget ``1750 T / 120`` (binding).
+
+    Each call's forecast is ``N(0, sigma^2)`` noise around ``15 + 3 sin(2 pi t / 24)``
+    (``base="inside"``: the box stays inactive) or ``20 + 12 sin(2 pi t / 24)``
+    (``"crossing"``: the plan meets both bounds), so the active set moves from
+    call to call as much as the noise makes it.
+
+    Example:
+        >>> inst = moving_instance(24, "crossing", 3.0)
+        >>> inst.name, inst.noise
+        ('T=24, crossing, sigma 3', 3.0)
+    """
+    T = check_positive_int(horizon, "horizon")
+    if base not in MOVING_BASES:
+        raise ValueError(f"`base` must be one of {MOVING_BASES}, got {base!r}")
+    sigma = float(sigma)
+    if not sigma > 0.0:
+        raise ValueError(f"`sigma` must be > 0, got {sigma}")
+    wave = np.sin(2.0 * np.pi * np.arange(T) / 24.0)
+    level = 15.0 + 3.0 * wave if base == "inside" else 20.0 + 12.0 * wave
+    return SolverInstance(
+        f"T={T}, {base}, sigma {sigma:g}", InputDrivenSystem.paper(), T, np.ones(1), 10.0, 30.0,
+        1750.0 * T / 120.0, level.reshape(T, 1), sigma, seed,
+    )  # fmt: skip
+
+
 def random_instance(dim: int, horizon: int = 120, seed: int = 0) -> SolverInstance:
     """The dimension sweep: random stable ``A`` (spectral radius 0.95), ``n = m = p = dim``.
 
@@ -183,7 +216,8 @@ class CondensedQP:
 def condensed_qp(inst: SolverInstance) -> CondensedQP:
     """Return the condensed QP of ``inst`` (block Toeplitz ``M``, ``N``; no Python double loop).
 
-    ``f(S)`` is a dense matrix-vector product, or O(T) IIR filters for scalar systems.
+    ``f(S)`` is a dense matrix-vector product, O(T) IIR filters for scalar systems, or two
+    cumulative sums for the paper's integrator.
     """
     s, T = inst.system, inst.horizon
     n, m, p = s.n, s.m, s.p
@@ -204,7 +238,16 @@ def condensed_qp(inst: SolverInstance) -> CondensedQP:
     H = 0.5 * (H + H.T)
     L = QM.T @ N
     f0 = 2.0 * QM.T @ (np.vstack(powers[1:]) @ inst.x0)
-    if n == 1:
+    if n == 1 and p == 1 and float(s.A.item()) == 1.0:
+        # an integrator (the paper's battery): the free states and their tail sums are two
+        # cumulative sums, the cheapest honest way to give a dense solver its linear term
+        b, c, q, x0 = (float(v.item()) for v in (s.B, s.C, s.Q, inst.x0))
+        scale = 2.0 * b * q
+
+        def f(S: np.ndarray) -> np.ndarray:
+            x = np.cumsum(S.reshape(T)) * c + x0  # x_1 .. x_T without inputs
+            return scale * np.cumsum(x[::-1])[::-1]
+    elif n == 1:
         a, b, c, q, x0 = (float(v.item()) for v in (s.A, s.B, s.C, s.Q, inst.x0))
 
         def f(S: np.ndarray) -> np.ndarray:

@@ -34,8 +34,10 @@ from battery_adv_env.bench.solvers.libraries import (
     daqp_model,
 )
 from battery_adv_env.bench.solvers.problems import (
+    MOVING_BASES,
     CondensedQP,
     SolverInstance,
+    moving_instance,
     random_instance,
     scalar_instance,
 )
@@ -43,6 +45,7 @@ from battery_adv_env.bench.solvers.problems import (
 __all__ = [
     "HORIZONS",
     "HOT_LOOPS",
+    "MOVING_HORIZONS",
     "bench_solvers",
     "reduced_kkt_jacobian",
     "solver_instances",
@@ -52,6 +55,9 @@ HORIZONS = (24, 50, 120, 240, 480, 1000, 2000)
 DIMENSIONS = (1, 4, 16)
 #: Interleaved loops of the hot-loop row (their median is reported; more loops, less noise).
 HOT_LOOPS = 9
+#: Horizons and noise levels of the moving-forecast hot loops against warm DAQP.
+MOVING_HORIZONS = (24, 50, 120, 480)
+MOVING_SIGMAS = (1.0, 3.0)
 #: ``T`` of the dimension sweep, and of the hot-loop and jacobian rows (if in `HORIZONS`).
 DIM_HORIZON = HOT_HORIZON = 120
 #: Seconds of calls per library and row after which it stops (its median covers fewer calls).
@@ -80,7 +86,7 @@ def _ours(inst: SolverInstance) -> Solve:
 def _interleave(solvers: dict[str, Solve], forecasts: list, budget: float) -> dict[str, dict]:
     """Call every solver on every forecast in turn; return each one's times and answers.
 
-    The first call of each is an untimed warm-up (numba kernels, cvxpy's compilation,
+    The first call of each is an untimed warm-up (cvxpy's compilation,
     first factorisations) but counts toward ``budget``: a solver stops once its
     calls exceed it, after at least one timed call. An exception stops it too.
     """
@@ -151,7 +157,9 @@ def _make_all(inst: SolverInstance, libraries: tuple[Library, ...]) -> dict[Libr
     return out
 
 
-def _hot_loop(inst: SolverInstance, lib: Library, count: int, rounds: int = HOT_LOOPS) -> dict:
+def _hot_loop(
+    inst: SolverInstance, lib: Library, count: int, rounds: int = HOT_LOOPS, kind: str = "hot"
+) -> dict:
     """Per-plan time of ours and ``lib``: the medians of ``rounds`` loops of ``count`` forecasts."""
     forecasts = inst.forecasts(count, offset=1)
     ours, theirs = _ours(inst), lib.make(inst)
@@ -169,8 +177,8 @@ def _hot_loop(inst: SolverInstance, lib: Library, count: int, rounds: int = HOT_
     ours_ms, ms = float(np.median(per_plan["ours"])), float(np.median(per_plan["lib"]))
     name = f"hot loop {inst.name}, {count} forecasts, per plan"
     status = "ok" if dev <= CHECK_TOL else "FAIL"
-    row = _row(name, ours_ms, lib, status, reference_ms=ms, max_abs_diff=dev, kind="hot")
-    return {**row, "loops": rounds}
+    row = _row(name, ours_ms, lib, status, reference_ms=ms, max_abs_diff=dev, kind=kind)
+    return {**row, "loops": rounds, "count": count}
 
 
 def reduced_kkt_jacobian(qp: CondensedQP, u: np.ndarray, active: np.ndarray) -> np.ndarray:
@@ -231,6 +239,7 @@ def bench_solvers(
     dim_horizon: int | None = None,
     hot_horizon: int | None = None,
     budget: float = BUDGET_S,
+    moving_horizons: tuple[int, ...] = MOVING_HORIZONS,
 ) -> list[dict]:
     """Time ours against every library of `LIBRARIES` on the T and dimension sweeps.
 
@@ -243,11 +252,13 @@ def bench_solvers(
         hot_horizon: ``T`` of the hot-loop and jacobian rows (None: `HOT_HORIZON`
             if it is in ``horizons``, else the first of them).
         budget: seconds of calls per library and row before it stops.
+        moving_horizons: the horizons of the moving-forecast hot loops against
+            warm DAQP (`moving_instance`: both bases, sigma 1 and 3); () for none.
 
     Returns:
         Rows in `run_benchmarks`' format, one per problem and library, with
         "library", "status" ("ok", "FAIL", "not installed", ...), "max_abs_diff",
-        "calls", "kind" ("sweep", "hot" or "jacobian") and "load" (the load
+        "calls", "kind" ("sweep", "hot", "moving" or "jacobian") and "load" (the load
         averages as the run ended, or None).
 
     Raises:
@@ -278,6 +289,11 @@ def bench_solvers(
         lib = next(x for x in LIBRARIES if x.key == best["library"])
         rows.append(_hot_loop(hot, lib, 10 * repeats))
     daqp = LIBRARIES[0]
+    if daqp.installed():
+        moving = [moving_instance(T, base, sigma) for T in moving_horizons for base in MOVING_BASES
+                  for sigma in MOVING_SIGMAS]  # fmt: skip
+        for inst in tqdm(moving, desc="hot loops", file=sys.stderr):
+            rows.append(_hot_loop(inst, daqp, 10 * repeats, kind="moving"))
     ref = _jacobian_daqp(hot) if daqp.installed() else "not installed"
     name = f"jacobian {hot.name}: plan + full du/dS (u and J checked)"
     forecasts = hot.forecasts(repeats + 1, offset=2)

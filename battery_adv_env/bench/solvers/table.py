@@ -38,6 +38,8 @@ def format_solver_table(rows: list[dict]) -> str:
         ['1', '2 (2x)', '-']
     """
     keys = [lib.key for lib in LIBRARIES]
+    moving = [r for r in rows if r.get("kind") == "moving"]
+    rows = [r for r in rows if r.get("kind") != "moving"]
     names = list(dict.fromkeys(r["name"] for r in rows))
     measured = next((r["load"] for r in rows if r.get("load")), None)
     if measured is None and hasattr(os, "getloadavg"):
@@ -68,6 +70,8 @@ def format_solver_table(rows: list[dict]) -> str:
         dev_text = f"{dev:.1e}" if dev is not None else "-"
         ours = f"{next(iter(group.values()))['ours_ms'] * unit:.3g}"
         lines.append(f"| {label} | {ours} | " + " | ".join(cells) + f" | {fastest} | {dev_text} |")
+    if moving:
+        lines += _moving_table(moving)
     lines += ["", "How each library is used (versions as installed):", ""]
     lines += [f"- {lib.key} {_version(lib)}: {lib.how}" for lib in LIBRARIES]
     lines.append(
@@ -75,6 +79,30 @@ def format_solver_table(rows: list[dict]) -> str:
         " (`jacobian_with_plan` in the jacobian row)."
     )
     return "\n".join(lines)
+
+
+def _moving_table(rows: list[dict]) -> list[str]:
+    """The moving-forecast hot loops: ours against one library, microseconds per plan."""
+    lib = rows[0]["library"]
+    lines = [
+        "",
+        f"Moving forecasts (fresh N(0, sigma^2) noise per call around a base the box never meets, "
+        f"or one crossing both bounds), ours against warm {lib}; mean per plan over "
+        f"{rows[0].get('count', 0)} forecasts, median of {rows[0].get('loops', 0)} "
+        "interleaved loops:",
+        "",
+        f"| workload | ours (us) | {lib} (us) | {lib} / ours | max abs(u - ours) |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        label = r["name"].removeprefix("hot loop ").rsplit(", ", 2)[0]
+        ref = f"{r['reference_ms'] * 1e3:.3g}" if r.get("reference_ms") is not None else "-"
+        ratio = f"{r['ratio']:.2f}x" if r.get("ratio") is not None else r["status"]
+        if r["status"] != "ok":
+            ratio += " **FAIL**"
+        dev = f"{r['max_abs_diff']:.1e}" if r.get("max_abs_diff") is not None else "-"
+        lines.append(f"| {label} | {r['ours_ms'] * 1e3:.3g} | {ref} | {ratio} | {dev} |")
+    return lines
 
 
 def _version(lib: Library) -> str:

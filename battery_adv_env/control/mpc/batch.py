@@ -1,15 +1,12 @@
 """Batched MPC planning: N independent problems of one `MPCController` in one call.
 
 `plan_batch` solves ``N`` problems ``(x0s[i], forecasts[i])`` with the same
-compiled kernel as `MPCController.plan` (a numba loop over the problems, in
-parallel threads for large batches), so every plan is the one ``N`` separate
+compiled kernel as `MPCController.plan` (a C++ loop over the problems that
+releases the GIL, in parallel threads for large batches), so every plan is the one ``N`` separate
 `MPCController.plan` calls return: problems the fast kernel does not solve to
 "optimal" are handed to `MPCController.plan` itself (its reference solver and
 fallbacks), as are all problems of a ``method="reference"`` controller.
 `battery_adv_env.control.mpc.batch_act` builds the batched `Controller.act` on it.
-
-The numba loops live in `battery_adv_env.control.mpc._batch_kernel` (see its note
-on numba's cache).
 """
 
 from __future__ import annotations
@@ -23,9 +20,8 @@ from typing import Any
 import numpy as np
 
 from battery_adv_env._validation import as_real_array
-from battery_adv_env.control import qp
+from battery_adv_env.control import kernels, qp
 from battery_adv_env.control.base import Plan
-from battery_adv_env.control.mpc._batch_kernel import solve_serial
 
 __all__ = [
     "PARALLEL_MIN_BATCH",
@@ -190,7 +186,7 @@ class PlanBatch:
 def run_chunks(N: int, run: Any) -> None:
     """Call ``run(slice)`` on `THREADS` slices of ``range(N)`` in threads (one slice if small).
 
-    ``run`` must release the GIL (a ``nogil`` numba function) to run in parallel.
+    ``run`` must release the GIL (as the compiled kernels do) to run in parallel.
     """
     chunks = min(THREADS, N // max(1, PARALLEL_MIN_BATCH // 2)) if N >= PARALLEL_MIN_BATCH else 1
     if chunks <= 1:
@@ -206,14 +202,12 @@ def run_chunks(N: int, run: Any) -> None:
         future.result()
 
 
-def _run_kernel(prob: tuple, X0: np.ndarray, S: np.ndarray, a: dict[str, np.ndarray]) -> None:
-    """Run `solve_serial` on the batch, split over `THREADS` threads when large."""
-    dims = (prob[0].shape[0], prob[1].shape[1])  # n, m of A and B
-    names = ("i", "f", "u", "x", "lam", "zul", "zuu", "zxl", "zxu", "g")
+def _run_kernel(ctrl: Any, X0: np.ndarray, S: np.ndarray, a: dict[str, np.ndarray]) -> None:
+    """Run the compiled batch loop on the problems, split over `THREADS` threads when large."""
 
     def run(sl: slice) -> None:
-        args = (prob, X0[sl], S[sl], *(a[k][sl] for k in names), *dims)
-        solve_serial(*args)
+        kernels.solve_batch(ctrl._fdata, ctrl._idata, X0[sl], S[sl], a["i"][sl], a["f"][sl],
+                            a["buf"][sl], ctrl._opts, False)  # fmt: skip
 
     run_chunks(X0.shape[0], run)
 
@@ -231,23 +225,23 @@ def solve_batch(ctrl: Any, X0: np.ndarray, S: np.ndarray) -> tuple[dict[str, np.
     """
     N, T = S.shape[0], ctrl.horizon
     n, m = ctrl.system.n, ctrl.system.m
+    k, s = T * m, (T + 1) * n
+    buf = np.zeros((N, qp.result_size(T, n, m)))
     a = {
-        "u": np.zeros((N, T, m)),
-        "x": np.zeros((N, T + 1, n)),
-        "lam": np.zeros((N, T + 1, n)),
-        "zul": np.zeros((N, T, m)),
-        "zuu": np.zeros((N, T, m)),
-        "zxl": np.zeros((N, T + 1, n)),
-        "zxu": np.zeros((N, T + 1, n)),
-        "g": np.zeros((N, T, m)),
+        "buf": buf,
+        "u": buf[:, :k].reshape(N, T, m),
+        "g": buf[:, k : 2 * k].reshape(N, T, m),
+        "zul": buf[:, 2 * k : 3 * k].reshape(N, T, m),
+        "zuu": buf[:, 3 * k : 4 * k].reshape(N, T, m),
+        "x": buf[:, 4 * k : 4 * k + s].reshape(N, T + 1, n),
+        "lam": buf[:, 4 * k + s : 4 * k + 2 * s].reshape(N, T + 1, n),
+        "zxl": buf[:, 4 * k + 2 * s : 4 * k + 3 * s].reshape(N, T + 1, n),
+        "zxu": buf[:, 4 * k + 3 * s :].reshape(N, T + 1, n),
         "i": np.full((N, 3), qp.CODE_FAILED, dtype=np.int64),
         "f": np.zeros((N, 4)),
     }
     if ctrl.method == "fast" and not ctrl._energy_infeasible:
-        prob = (ctrl._A, ctrl._B, ctrl._C, ctrl._Q2, ctrl._R2, ctrl._ulo, ctrl._uhi, ctrl._xlo,
-                ctrl._xhi, ctrl._E, ctrl._kind, ctrl._idx, ctrl._sgn, ctrl._h, ctrl._esg,
-                ctrl._fixed, ctrl._ufixv, ctrl._trace, ctrl._opts)  # fmt: skip
-        _run_kernel(prob, X0, S, a)
+        _run_kernel(ctrl, X0, S, a)
     # "optimal" needs the feasibility certificate too (`MPCController._accept`'s test)
     certified = ctrl._cert.passes(a["f"][:, 3], a["f"][:, 2])
     todo = np.flatnonzero((a["i"][:, 0] != qp.CODE_OPTIMAL) | ~certified)

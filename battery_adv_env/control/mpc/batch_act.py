@@ -6,7 +6,7 @@ actions ``(N, m)``, row ``i`` equal (within 1e-9) to ``act`` on env ``i``'s
 observation. With ``replan=True`` every env re-plans on its window through
 `battery_adv_env.control.mpc.batch.solve_batch`; a box-only controller first tries
 each env's previous active set shifted by one step (certified exactly, see
-`battery_adv_env.control.mpc._warm_kernel`), which re-planning every step mostly
+the compiled `warm_solve_batch`), which re-planning every step mostly
 hits. With ``replan=False`` each env commits to the plan it made at ``time == 0``.
 The warm-start and commitment state is kept per controller for one batch size.
 """
@@ -18,8 +18,7 @@ from typing import Any
 import numpy as np
 
 from battery_adv_env._validation import as_real_array
-from battery_adv_env.control import qp
-from battery_adv_env.control.mpc._warm_kernel import warm_solve_batch
+from battery_adv_env.control import kernels, qp
 from battery_adv_env.control.mpc.batch import check_batch, solve_batch
 
 __all__ = ["BATCH_WARM_ROUNDS", "act_batch"]
@@ -68,12 +67,10 @@ def _replan(ctrl: Any, X0: np.ndarray, S: np.ndarray) -> np.ndarray:
         codes[:, :-1] = warm[:, 1:]
         codes[:, -1] = warm[:, -1]
         ok = np.zeros(N, dtype=bool)
-        head = (ctrl._A, ctrl._B, ctrl._C, ctrl._Q2, ctrl._R2, ctrl._ulo, ctrl._uhi,
-                ctrl._xlo, ctrl._xhi)  # fmt: skip
         # one thread: ~11 us a problem, less than handing half the batch to another thread
         # costs on a busy machine (measured: 1.66 ms serial vs 1.95 ms split, N = 64, H = 50)
-        warm_solve_batch(
-            *head, X0, S, codes, qp.KKT_OPTIMAL, BATCH_WARM_ROUNDS, U, ok, ctrl.system.n, m
+        kernels.warm_solve_batch(
+            ctrl._fdata, ctrl._idata, X0, S, codes, qp.KKT_OPTIMAL, BATCH_WARM_ROUNDS, U, ok
         )
         todo = np.flatnonzero(~ok)
     if todo.size:

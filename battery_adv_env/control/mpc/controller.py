@@ -8,7 +8,7 @@ The problem, on the forecast ``S_hat`` (shape ``(T, p)``) from ``x0``::
          x_min <= x_t <= x_max,  t = 1..T          (optional)
          sum_t ||u_t||_1 <= energy_budget          (optional)
 
-``method="fast"`` (default) solves the sparse stage-wise problem with a numba
+``method="fast"`` (default) solves the sparse stage-wise problem with a compiled
 Riccati interior point method followed by an exact active-set polish
 (`battery_adv_env.control.qp`); ``method="reference"`` solves the same
 problem with cvxpy + Clarabel (compiled once, DPP). Both report the multipliers
@@ -38,57 +38,15 @@ from battery_adv_env.control.mpc.warm_start import (
 from battery_adv_env.control.reference import ReferenceProblem
 from battery_adv_env.control.sensitivity.implicit import (
     active_set_jacobian,
-    active_set_jacobian_1,
     dense_jacobian,
 )
 from battery_adv_env.control.sensitivity.plan_active_set import identify_active_set
 from battery_adv_env.control.sensitivity.state import FirstActionJacobians, mpc_first_action
 from battery_adv_env.system import InputDrivenSystem
 
-__all__ = ["MPCController", "warm_up"]
+__all__ = ["MPCController"]
 
 _METHODS = ("fast", "reference")
-
-
-def warm_up() -> float:
-    """Compile (or load from numba's on-disk cache) every MPC kernel, batch loops included.
-
-    Returns the seconds taken.
-
-    The first call in a fresh environment compiles for several minutes (more on a
-    loaded machine); later processes load the cache in well under a second. Call
-    it before timing or testing.
-
-    Example:
-        >>> seconds = warm_up()
-        >>> seconds >= 0.0
-        True
-    """
-    import time
-
-    start = time.perf_counter()
-    S = np.linspace(0.0, 2.0, 4)
-    for system, x0 in (
-        (InputDrivenSystem.paper(), 0.5),
-        (
-            InputDrivenSystem(0.9 * np.eye(2), np.eye(2), np.ones((2, 1)), np.eye(2), np.eye(2)),
-            [0.5, 0.0],
-        ),
-    ):
-        box = MPCConstraints(u_min=-1.0, u_max=1.0, x_min=-5.0, x_max=5.0, energy_budget=3.0)
-        ctrl = MPCController(system, 4, constraints=box)
-        ctrl.jacobian_with_plan(x0, S)
-        ctrl.plan(np.asarray(x0, dtype=float), S + 0.1)  # the warm start from that plan
-        MPCController(system, 4).first_action_jacobians(x0, S)  # plans, then its own kernel
-    # the batch loops (their signatures depend on array types only, so one system covers all)
-    ctrl = MPCController(
-        InputDrivenSystem.paper(), 3, constraints=MPCConstraints(u_min=0.0, u_max=1.0)
-    )
-    obs = {"state": np.ones((2, 1)), "forecast": np.ones((2, 3, 1)), "time": np.zeros((2, 1))}
-    ctrl.plan_batch(obs["state"], obs["forecast"])
-    ctrl.act_batch(obs)
-    ctrl.act_batch(obs)  # the second call runs the warm start
-    return time.perf_counter() - start
 
 
 class MPCController(MPCFallbacks, Controller):
@@ -104,7 +62,7 @@ class MPCController(MPCFallbacks, Controller):
             on ``sum_t ||u_t||_1``, as one `MPCConstraints` (None: unconstrained).
             Kept as ``constraints``; ``bounds`` holds them as ``(T, dim)`` arrays.
         replan: see `Controller`.
-        method: "fast" (numba Riccati interior point + exact polish) or
+        method: "fast" (compiled Riccati interior point + exact polish) or
             "reference" (cvxpy + Clarabel, compiled once).
         warm_start: start each fast solve from the active set of the previous
             optimal plan (`battery_adv_env.control.mpc.warm_start`); the plan is kept
@@ -204,19 +162,17 @@ class MPCController(MPCFallbacks, Controller):
         (self._A, self._B, self._C, self._Q2, self._R2, self._fixed, self._ufixv, self._ulo,
          self._uhi, self._xlo, self._xhi, self._E, self._esg, self._kind, self._idx, self._sgn,
          self._h) = kernel_data(self.system, self.bounds, self.horizon)  # fmt: skip
-        self._no_rows = np.zeros(0, dtype=np.int64)
         self._trace = np.zeros((0, 6))
         self._opts = qp.default_options()
+        self._fdata, self._idata = qp.pack_problem(
+            self._A, self._B, self._C, self._Q2, self._R2, self._ulo, self._uhi, self._xlo,
+            self._xhi, self._E, self._kind, self._idx, self._sgn, self._h, self._esg,
+            self._fixed, self.system.safe_drive(self.horizon),
+        )  # fmt: skip
         self._warm = self._new_warm()
 
     def _new_warm(self) -> WarmStart:
-        return WarmStart(
-            (self._A, self._B, self._C, self._Q2, self._R2, self._ulo, self._uhi, self._xlo,
-             self._xhi, self._E, self._kind, self._idx, self._sgn, self._h, self._esg,
-             self._fixed),
-            self.system.safe_drive(self.horizon),
-            self._cert,
-        )  # fmt: skip
+        return WarmStart(self._fdata, self._idata, self._cert)
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickle without the compiled cvxpy problems (Clarabel's solver objects do not pickle).
@@ -233,6 +189,8 @@ class MPCController(MPCFallbacks, Controller):
         self.__dict__.update(state)
         if "_cert" not in state:  # pickled before the feasibility certificate
             self._cert = PlanCertificate.of(self.bounds, self.system.R)
+        if "_fdata" not in state:  # pickled before the packed problem
+            self._setup_fast()
         if getattr(self._warm, "layout", None) != WARM_LAYOUT:
             self._warm = self._new_warm()
 
@@ -295,13 +253,9 @@ class MPCController(MPCFallbacks, Controller):
         return None
 
     def _run_kernel(self, x0: np.ndarray, S: np.ndarray, max_iter: int = 60, trace=None) -> tuple:
-        if trace is None:
-            trace = self._trace
-        n, m = self.system.n, self.system.m
-        return qp.kernels_for(n, m).solve_mpc(
-            self._A, self._B, self._C, self._Q2, self._R2, self._ulo, self._uhi, self._xlo,
-            self._xhi, self._E, x0, S, self._kind, self._idx, self._sgn, self._h, self._esg,
-            self._fixed, self._ufixv, 1e-10, max_iter, True, trace, self._opts, n, m,
+        return qp.solve_mpc(
+            self._fdata, self._idata, x0, S, max_iter=max_iter,
+            trace=self._trace if trace is None else trace, opts=self._opts,
         )  # fmt: skip
 
     def _accept(self, out: tuple, x0: np.ndarray, S: np.ndarray) -> Plan:
@@ -325,7 +279,7 @@ class MPCController(MPCFallbacks, Controller):
     def plan_batch(self, x0s: Any, forecasts: Any) -> PlanBatch:
         """Plan N problems in one call: ``x0s`` shape ``(N, n)``, ``forecasts`` ``(N, T, p)``.
 
-        The N problems run through the compiled kernel in one numba loop (split
+        The N problems run through the compiled kernel in one loop without the GIL (split
         over the CPUs' threads for ``N >= 8``); problems it does not solve to
         "optimal" go through `plan`. ``(N,)`` and ``(N, T)`` are accepted when
         ``n == 1`` and ``p == 1``.
@@ -399,9 +353,7 @@ class MPCController(MPCFallbacks, Controller):
 
     def _jacobian_of(self, plan: Plan) -> np.ndarray:
         active = identify_active_set(plan, self.bounds, self.system)
-        n, m = self.system.n, self.system.m
-        kernel = active_set_jacobian_1 if (n, m) == (1, 1) else active_set_jacobian
-        ok, jac = kernel(
+        ok, jac = active_set_jacobian(
             self._A, self._B, self._C, self._Q2, self._R2, active.ucode, active.gsign,
             active.energy_row, active.row_idx,
         )  # fmt: skip

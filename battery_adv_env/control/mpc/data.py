@@ -18,7 +18,7 @@ __all__ = ["KernelData", "kernel_data"]
 
 
 class KernelData(NamedTuple):
-    """Private writable copies (numba dispatches faster on writable arrays).
+    """Private copies of the problem data (packed for the kernels by `MPCController`).
 
     ``Q2 = 2 Q`` and ``R2 = 2 R``; ``ulo``/``uhi``/``fixed``/``ufixv``/``esg``
     have shape ``(T, m)`` (``fixed``: ``u_lo == u_hi``, ``ufixv``: their value,

@@ -50,10 +50,12 @@ class MPCFallbacks:
     _E: float
     _esg: np.ndarray
     _fixed: np.ndarray
-    _ufixv: np.ndarray
+    _kind: np.ndarray
+    _idx: np.ndarray
     _sgn: np.ndarray
     _h: np.ndarray
-    _no_rows: np.ndarray
+    _fdata: np.ndarray
+    _idata: np.ndarray
     _trace: np.ndarray
     _opts: np.ndarray
     _cert: PlanCertificate
@@ -83,15 +85,13 @@ class MPCFallbacks:
         return self._last_resort(x0, S, f"reference solver: {sol.solver_status}")
 
     def _plan_from_multipliers(self, x0, S, u, mult, sol, solver) -> Plan:
-        T, n = self.horizon, self.system.n
+        n = self.system.n
         pad = np.zeros((1, n))
-        x = np.empty((T + 1, n))
-        c = np.ascontiguousarray(S @ self._C.T)
-        kkt, obj, viol = qp.certificate(
-            self._A, self._B, self._Q2, self._R2, c, x0, self._ulo, self._uhi, self._xlo,
-            self._xhi, self._E, u, np.vstack([pad, mult["costate"]]), mult["u_lower"],
-            mult["u_upper"], np.vstack([pad, mult["x_lower"]]), np.vstack([pad, mult["x_upper"]]),
-            float(mult["energy"]), mult["energy_subgradient"], x, n, self.system.m,
+        kkt, obj, viol, x = qp.certificate(
+            self._fdata, self._idata, x0, np.ascontiguousarray(S, dtype=float), u,
+            np.vstack([pad, mult["costate"]]), mult["u_lower"], mult["u_upper"],
+            np.vstack([pad, mult["x_lower"]]), np.vstack([pad, mult["x_upper"]]),
+            float(mult["energy"]), mult["energy_subgradient"],
         )  # fmt: skip
         certified = kkt <= REFERENCE_KKT_TOL and self._cert.passes(viol, obj)
         status = "optimal" if sol.status == "optimal" and certified else "inaccurate"
@@ -109,9 +109,7 @@ class MPCFallbacks:
         b = self.bounds
         u = np.clip(u, b.u_lo, b.u_hi)
         x = self.system.rollout(x0, u, S)
-        obj, viol = qp.objective_violation(
-            self._Q2, self._R2, self._xlo, self._xhi, self._E, u, x, self.system.n, self.system.m
-        )
+        obj, viol = qp.objective_violation(self._fdata, self._idata, u, x)
         info = {
             "solver": solver,
             "iterations": 0,
@@ -153,12 +151,12 @@ class MPCFallbacks:
     def _last_resort(self, x0: np.ndarray, S: np.ndarray, note: str) -> Plan:
         """Every solver failed: the unconstrained optimum clipped into the box, "inaccurate"."""
         T, m = self.horizon, self.system.m
-        out = qp.solve_mpc(
+        free = qp.pack_problem(
             self._A, self._B, self._C, self._Q2, self._R2, self._ulo, self._uhi, self._xlo,
-            self._xhi, np.inf, x0, S, self._no_rows, self._no_rows, self._sgn[:0], self._h[:0],
-            self._esg, self._fixed, self._ufixv, 1e-10, 0, False, self._trace, self._opts,
-            self.system.n, m,
+            self._xhi, np.inf, self._kind[:0], self._idx[:0], self._sgn[:0], self._h[:0],
+            self._esg, self._fixed, self.system.safe_drive(T),
         )  # fmt: skip
+        out = qp.solve_mpc(*free, x0, S, max_iter=0, polish=False, opts=self._opts)
         u = out[2] if np.all(np.isfinite(out[2])) else np.zeros((T, m))
         plan = self._finish_fallback(
             x0, S, u, "clipped unconstrained plan (all solvers failed)", note

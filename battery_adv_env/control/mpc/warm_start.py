@@ -4,7 +4,7 @@ Sweeps, the env and the attacks call ``plan`` on a sequence of nearby problems
 (the next window, the same window with another forecast), whose active sets
 differ in a few entries at most. `WarmStart` keeps the active set of the last
 plan the fast solver accepted and starts the next solve from it
-(`battery_adv_env.control.qp.warm`: exact solves on the active set and
+(the compiled kernels' ``warm.hpp``: exact solves on the active set and
 primal-dual corrections of it). The result is kept only if it passes the same
 KKT test as a cold solve (residual <= 1e-8), which makes it the same unique
 optimum; otherwise the cold interior point method runs as if there had been no
@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from battery_adv_env.control import qp
+from battery_adv_env.control import kernels, qp
 from battery_adv_env.control.base import Plan
 
 __all__ = [
@@ -36,7 +36,7 @@ WARM_ROUNDS = 12
 _F64 = np.dtype(np.float64)
 
 #: Version of `WarmStart`'s array layout; a controller unpickled with another rebuilds it.
-WARM_LAYOUT = 5
+WARM_LAYOUT = 6
 
 
 def multipliers_of(lam, zul, zuu, zxl, zxu, nuE, g) -> dict[str, Any]:
@@ -120,28 +120,21 @@ class WarmStart:
     """The active set of the previous accepted plan, and the warm solve from it.
 
     Args:
-        kernel_args: the controller's fixed kernel arguments ``(A, B, C, Q2, R2,
-            ulo, uhi, xlo, xhi, E, kind, idx, sgn, h, esg, fixed)`` (shapes as in
-            `battery_adv_env.control.qp.solve_mpc`).
-        screen: ``(gain, limit)`` of
-            `battery_adv_env.system.InputDrivenSystem.safe_drive` for the horizon.
+        fdata: the controller's packed problem (`battery_adv_env.control.qp.pack_problem`).
+        idata: its integer part.
         certificate: the controller's
             `battery_adv_env.control.mpc.certificate.PlanCertificate`; a warm
             plan that fails it is a miss.
     """
 
-    def __init__(
-        self, kernel_args: tuple[Any, ...], screen: tuple[float, float], certificate: Any
-    ) -> None:
-        self._fdata, self._idata = qp.pack_problem(*(*kernel_args, screen))
-        T, m = kernel_args[5].shape
-        n, p = kernel_args[2].shape
+    def __init__(self, fdata: np.ndarray, idata: np.ndarray, certificate: Any) -> None:
+        self._fdata, self._idata = fdata, idata
+        T, n, m, p, nc = (int(v) for v in idata[:5])
         self._dims = (T, n, m)
-        self._nm = (n, m)  # `qp.kernels_for` picks the entry points (dispatchers are not kept)
         self._size = qp.result_size(T, n, m)
         self._shape = (T, p)
         self._flat = (T,) if p == 1 else (T, p)  # a 1-D forecast is accepted when p == 1
-        self._state = qp.new_state(T, n, m, kernel_args[10].size)
+        self._state = qp.new_state(T, n, m, nc)
         self._valid = False
         self._x0 = np.zeros(n)
         self._scalar_x0 = n == 1
@@ -175,8 +168,8 @@ class WarmStart:
             return None
         buf = np.empty(self._size)
         S = forecast if forecast.ndim == 2 else forecast.reshape(self._shape)
-        code, rounds, nuE, kkt, obj, viol = qp.kernels_for(*self._nm).warm_solve(
-            self._fdata, self._idata, x0v, S, *self._state, WARM_ROUNDS, buf, *self._nm
+        code, rounds, nuE, kkt, obj, viol = kernels.warm_solve(
+            self._fdata, self._idata, x0v, S, *self._state, WARM_ROUNDS, buf, False
         )
         if code == qp.CODE_BAD_INPUT:
             return None  # refused before the rounds: the full checks decide, the state is kept
@@ -194,9 +187,9 @@ class WarmStart:
 
     def record(self, out: tuple) -> None:
         """Store the active set of a cold solve's optimal result ``out`` (of ``solve_mpc``)."""
-        (_, _, u, x, lam, zul, zuu, zxl, zxu, nuE, *_rest) = out
+        (_, _, u, x, lam, zul, zuu, zxl, zxu, nuE, g, *_rest) = out
         state_i, state_f, _cache = self._state
-        record = qp.kernels_for(*self._nm).record_active_set
-        record(self._fdata, self._idata, u, x, lam, zul, zuu, zxl, zxu, nuE, state_i, state_f,
-               *self._nm)  # fmt: skip
+        kernels.record_active_set(
+            self._fdata, self._idata, u, x, lam, zul, zuu, zxl, zxu, g, nuE, state_i, state_f
+        )
         self._valid = True

@@ -1,4 +1,4 @@
-"""The MPC solver: a structured QP solver on the Riccati recursion (numba).
+"""The MPC solver: a structured QP solver on the Riccati recursion (compiled C++).
 
 The problem (sparse, stage-wise form; ``J`` as in Eq. 2, so the Hessians are ``2Q`` and ``2R``)::
 
@@ -6,34 +6,38 @@ The problem (sparse, stage-wise form; ``J`` as in Eq. 2, so the Hessians are ``2
     s.t. x_{t+1} = A x_t + B u_t + c_t,   x_0 given,   c_t = C S_t
          u_lo <= u_t <= u_hi,   x_lo <= x_t <= x_hi (t = 1..T),   sum_t ||u_t||_1 <= E
 
-One code path for every dimension, one concept per module. Every kernel takes
-the dimensions ``n, m`` as its last two arguments; `~.dims` has the entry points
-compiled with ``n = m = 1`` as constants, which `kernels_for` picks:
+The kernels are C++ (`battery_adv_env.control.kernels`, built at install, one
+header per concept under ``battery_adv_env/control/csrc/``). One code path for every
+dimension: each kernel is a template on the dimensions, compiled once with ``n = m
+= 1`` as constants (the loops over a state's or an input's entries vanish) and
+once for any size; a problem travels as two packed arrays (`pack_problem`) that
+the kernels read in place as one structure, and the workspaces are a few
+structures of arrays:
 
-- `~battery_adv_env.control.qp.riccati`: the LQ problem by a Riccati recursion in
-  ``O(T (n + m)^3)``, with hand-made small LDL' loops (`~.dense`) and
+- ``riccati.hpp``: the LQ problem by a Riccati recursion in
+  ``O(T (n + m)^3)``, with hand-made small LDL' loops  and
   Joseph-form updates (accurate when barrier weights reach 1e12). Input entries
   whose box is degenerate (``u_lo == u_hi``) are fixed exactly.
-- `~battery_adv_env.control.qp.ipm`: a Mehrotra predictor-corrector primal-dual
+- ``ipm.hpp``: a Mehrotra predictor-corrector primal-dual
   interior point method (`solve_mpc`). All inequalities are one flat list of
   "simple" rows ``g_j = sgn_j v_j - h_j <= 0`` on one input or state entry (plus,
   for the energy budget, the epigraph rows ``+-u - tau <= 0`` of input entries whose
   sign the box leaves open). The energy row couples all stages; it enters each
-  Newton system (`~.newton`) as a rank-one term handled by a Sherman-Morrison step.
+  Newton system as a rank-one term handled by a Sherman-Morrison step.
   The start is the LQ with unit weights on every row (as CVXOPT does), made
   perfectly centred. A primal residual stalling for five iterations (infeasible
   problems) ends the run with `CODE_FAILED`; the caller then lets the reference
   solver decide.
-- `~battery_adv_env.control.qp.polish`: once the relative duality gap is below
+- ``polish.hpp``: once the relative duality gap is below
   ``polish_gap``, the active set is read off the iterate and the
   equality-constrained QP on it is solved exactly: inputs at a bound or at zero
   are fixed, active state rows and the energy row are coupling equalities handled
   through a Schur complement of Riccati solves.
-- `~battery_adv_env.control.qp.active_set`: primal-dual active-set rounds correct
+- ``active_set.hpp``: primal-dual active-set rounds correct
   a wrong guess, and the same rounds started from a previous solution's active set
-  are the warm start (`~.warm`) that `MPCController.plan` uses across calls; it
-  keeps the factorisations of the last few active sets it met (`~.factor_cache`).
-- `~battery_adv_env.control.qp.kkt`: the scale-aware KKT residual that decides
+  are the warm start (``warm.hpp``) that `MPCController.plan` uses across calls; it
+  keeps the factorisations of the last few active sets it met (the cache of `new_state`).
+- ``kkt.hpp``: the scale-aware KKT residual that decides
   every result's status (<= `KKT_OPTIMAL`), and the objective, in one pass over
   the stages (`certificate`). A polished or
   warm-started point is kept only if it passes it, so it is a certified KKT point.
@@ -44,18 +48,16 @@ re-entrant. Multiplier conventions are those of
 `battery_adv_env.control.reference`.
 """
 
-from battery_adv_env.control.qp.dense import ldl, ldl_solve
-from battery_adv_env.control.qp.dims import (
-    Kernels,
-    kernels_for,
-    record_active_set_1,
-    solve_mpc_1,
-    warm_solve_1,
+from battery_adv_env.control.qp.packed import (
+    SLOTS,
+    cache_size,
+    new_state,
+    pack_problem,
+    result_size,
+    result_views,
+    slot_count,
 )
-from battery_adv_env.control.qp.ipm import solve_mpc
-from battery_adv_env.control.qp.kkt import certificate, kkt_measure, objective_violation
-from battery_adv_env.control.qp.polish import polish_solve
-from battery_adv_env.control.qp.riccati import riccati_factor, riccati_solve
+from battery_adv_env.control.qp.solve import certificate, objective_violation, solve_mpc
 from battery_adv_env.control.qp.status import (
     CODE_BAD_INPUT,
     CODE_FAILED,
@@ -67,14 +69,6 @@ from battery_adv_env.control.qp.status import (
     KKT_OPTIMAL,
     default_options,
 )
-from battery_adv_env.control.qp.warm import (
-    new_state,
-    pack_problem,
-    record_active_set,
-    result_size,
-    result_views,
-    warm_solve,
-)
 
 __all__ = [
     "CODE_BAD_INPUT",
@@ -85,25 +79,15 @@ __all__ = [
     "KIND_U",
     "KIND_X",
     "KKT_OPTIMAL",
-    "Kernels",
+    "SLOTS",
+    "cache_size",
     "certificate",
     "default_options",
-    "kernels_for",
-    "kkt_measure",
-    "ldl",
-    "ldl_solve",
     "new_state",
     "objective_violation",
     "pack_problem",
-    "polish_solve",
-    "record_active_set",
-    "record_active_set_1",
     "result_size",
     "result_views",
-    "riccati_factor",
-    "riccati_solve",
+    "slot_count",
     "solve_mpc",
-    "solve_mpc_1",
-    "warm_solve",
-    "warm_solve_1",
 ]

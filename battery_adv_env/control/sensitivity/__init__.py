@@ -2,5 +2,5 @@
 
 `implicit` differentiates the MPC's KKT system on its active set, `state` gives
 both sensitivities of any controller's plan, `plan_active_set` reads the active
-set off a plan's multipliers, and `_first_action_kernel` the first row alone.
+set off a plan's multipliers (`implicit.first_action_rows` gives the first row alone).
 """

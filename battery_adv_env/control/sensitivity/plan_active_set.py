@@ -8,10 +8,7 @@ differentiate the KKT system on this set.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
-from numba import njit
 
 from battery_adv_env.control.base import Plan
 from battery_adv_env.control.reference import Bounds
@@ -65,73 +62,73 @@ def identify_active_set(plan: Plan, bounds: Bounds, system: InputDrivenSystem) -
     return ActiveSet(ucode, gsign, energy_row, rows)
 
 
-@njit(cache=True, error_model="numpy")
 def _identify(u, x, lo, hi, E, Q, R, zul, zuu, zxl, zxu, lam, nuE, g, has_mult, tol_rel, n, m):
+    """Return the fields of `ActiveSet` (``ucode, gsign, energy_row, row_idx``) of a plan.
+
+    Args:
+        u: the plan's inputs, shape ``(T, m)``.
+        x: its states, shape ``(T + 1, n)``.
+        lo: the input lower bounds, shape ``(T, m)`` (may be ``-inf``).
+        hi: the input upper bounds, shape ``(T, m)`` (may be ``+inf``).
+        E: the energy budget (``inf`` for none).
+        Q: the state cost, shape ``(n, n)``.
+        R: the input cost, shape ``(m, m)``.
+        zul: the multipliers of the input lower bounds, shape ``(T, m)``.
+        zuu: those of the input upper bounds, shape ``(T, m)``.
+        zxl: those of the state lower bounds of ``x_1 .. x_T``, shape ``(T, n)``.
+        zxu: those of the state upper bounds, shape ``(T, n)``.
+        lam: the costates, shape ``(T, n)``.
+        nuE: the multiplier of the energy budget.
+        g: the subgradient of ``||u_t||_1`` in the energy row, shape ``(T, m)``.
+        has_mult: False for a plan without multipliers: the inputs within ``1e-9``
+            of the state-and-input scale of a bound are fixed, no coupling rows.
+        tol_rel: the threshold of a strongly positive multiplier, relative to the
+            gradient scale.
+        n: the state dimension.
+        m: the input dimension.
+    """
+    u, x, lo, hi, g, Q, R = (np.asarray(a, dtype=float) for a in (u, x, lo, hi, g, Q, R))
     T = u.shape[0]
-    xs = 1.0
-    for t in range(T):
-        for i in range(m):
-            xs = max(xs, abs(u[t, i]))
-            if math.isfinite(lo[t, i]):
-                xs = max(xs, abs(lo[t, i]))
-            if math.isfinite(hi[t, i]):
-                xs = max(xs, abs(hi[t, i]))
-    for t in range(T + 1):
-        for i in range(n):
-            xs = max(xs, abs(x[t, i]))
-    ucode = np.zeros((T, m), dtype=np.int64)
-    gsign = np.empty((T, m))
-    for t in range(T):
-        for i in range(m):
-            gsign[t, i] = 1.0 if u[t, i] >= 0.0 else -1.0
-            if math.isfinite(lo[t, i]) and lo[t, i] == hi[t, i]:
-                ucode[t, i] = 4
+    x = x[: T + 1, :n]
+    fin_lo, fin_hi = np.isfinite(lo), np.isfinite(hi)
+    xs = max(
+        1.0,
+        float(np.abs(u).max(initial=0.0)),
+        float(np.abs(lo[fin_lo]).max(initial=0.0)),
+        float(np.abs(hi[fin_hi]).max(initial=0.0)),
+        float(np.abs(x).max(initial=0.0)),
+    )
+    ucode = np.where(fin_lo & (lo == hi), 4, 0).astype(np.int64)
+    gsign = np.where(u >= 0.0, 1.0, -1.0)
+    free = ucode == 0
     if not has_mult:
         near = 1e-9 * xs
-        for t in range(T):
-            for i in range(m):
-                if ucode[t, i] == 0 and abs(u[t, i] - lo[t, i]) <= near:
-                    ucode[t, i] = 1
-                elif ucode[t, i] == 0 and abs(u[t, i] - hi[t, i]) <= near:
-                    ucode[t, i] = 2
+        at_lo = free & (np.abs(u - lo) <= near)
+        ucode[at_lo] = 1
+        ucode[free & ~at_lo & (np.abs(u - hi) <= near)] = 2
         return ucode, gsign, False, np.zeros(0, dtype=np.int64)
-    gs = max(1.0, abs(nuE))
-    for t in range(T):
-        for i in range(m):
-            acc = 0.0
-            for j in range(m):
-                acc += 2.0 * R[i, j] * u[t, j]
-            gs = max(gs, abs(acc), abs(zul[t, i]), abs(zuu[t, i]))
-        for i in range(n):
-            acc = 0.0
-            for j in range(n):
-                acc += 2.0 * Q[i, j] * x[t + 1, j]
-            gs = max(gs, abs(acc), abs(lam[t, i]), abs(zxl[t, i]), abs(zxu[t, i]))
+    zul, zuu = np.asarray(zul, dtype=float)[:T], np.asarray(zuu, dtype=float)[:T]
+    zxl, zxu = np.asarray(zxl, dtype=float)[:T], np.asarray(zxu, dtype=float)[:T]
+    lam = np.asarray(lam, dtype=float)[:T]
+    # the gradients 2 R u_t and 2 Q x_{t+1}, summed in the order of the entries
+    gu = np.zeros((T, m))
+    for j in range(m):
+        gu += (2.0 * R[:, j]) * u[:, j, None]
+    gx = np.zeros((T, n))
+    for j in range(n):
+        gx += (2.0 * Q[:, j]) * x[1:, j, None]
+    scales = (gu, zul, zuu, gx, lam, zxl, zxu)
+    gs = max(1.0, abs(nuE), *(float(np.abs(a).max(initial=0.0)) for a in scales))
     tol = tol_rel * gs
-    energy_row = math.isfinite(E) and nuE > tol
-    for t in range(T):
-        for i in range(m):
-            if ucode[t, i] != 0:
-                continue
-            if zul[t, i] > tol:
-                ucode[t, i] = 1
-            elif zuu[t, i] > tol:
-                ucode[t, i] = 2
-            elif energy_row and abs(u[t, i]) <= 1e-9 * xs:
-                if abs(g[t, i]) < 1.0 - 1e-9:
-                    ucode[t, i] = 3
-                else:
-                    gsign[t, i] = 1.0 if g[t, i] >= 0.0 else -1.0
-    nrow = 0
-    for t in range(T):
-        for i in range(n):
-            if zxl[t, i] > tol or zxu[t, i] > tol:
-                nrow += 1
-    rows = np.empty(nrow, dtype=np.int64)
-    r = 0
-    for t in range(T):
-        for i in range(n):
-            if zxl[t, i] > tol or zxu[t, i] > tol:
-                rows[r] = (t + 1) * n + i
-                r += 1
+    energy_row = bool(np.isfinite(E) and nuE > tol)
+    lower = free & (zul > tol)
+    upper = free & ~lower & (zuu > tol)
+    ucode[lower] = 1
+    ucode[upper] = 2
+    if energy_row:
+        zero = free & ~lower & ~upper & (np.abs(u) <= 1e-9 * xs)
+        ucode[zero & (np.abs(g) < 1.0 - 1e-9)] = 3
+        unit = zero & ~(np.abs(g) < 1.0 - 1e-9)
+        gsign[unit] = np.where(g[unit] >= 0.0, 1.0, -1.0)
+    rows = np.flatnonzero((zxl > tol) | (zxu > tol)).astype(np.int64) + n
     return ucode, gsign, energy_row, rows

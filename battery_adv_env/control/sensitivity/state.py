@@ -116,7 +116,6 @@ def mpc_jacobians(
 
     n, p = system.n, system.p
     active = identify_active_set(plan, bounds, system)
-    # writable float copies: the kernel's cached signature (as `MPCController` passes them)
     A = np.array(system.A, dtype=float)
     B = np.array(system.B, dtype=float)
     Q2 = np.ascontiguousarray(2.0 * system.Q)
@@ -138,7 +137,7 @@ def mpc_first_action(
 
     When the active set has no coupling row (no active state bound or energy
     budget) only those rows are computed, by the recursion of
-    ``battery_adv_env.control.sensitivity._first_action_kernel`` (``O(T)`` instead of
+    `battery_adv_env.control.sensitivity.implicit.first_action_rows` (``O(T)`` instead of
     ``O(T^2)``); otherwise they are sliced from `mpc_jacobians`.
 
     Example:
@@ -151,7 +150,7 @@ def mpc_first_action(
         >>> bool(np.allclose(fa.forecast, ctrl.jacobian(1.0, np.ones(4))[:1]))
         True
     """
-    from battery_adv_env.control.sensitivity._first_action_kernel import first_action_rows
+    from battery_adv_env.control.sensitivity.implicit import first_action_rows
     from battery_adv_env.control.sensitivity.plan_active_set import identify_active_set
 
     active = identify_active_set(plan, bounds, system)
@@ -159,7 +158,7 @@ def mpc_first_action(
         ok, state, rows = first_action_rows(
             np.array(system.A, dtype=float), np.array(system.B, dtype=float),
             np.array(system.C, dtype=float), np.ascontiguousarray(2.0 * system.Q),
-            np.ascontiguousarray(2.0 * system.R), active.ucode != 0, system.n, system.m,
+            np.ascontiguousarray(2.0 * system.R), active.ucode != 0,
         )  # fmt: skip
         if ok:
             return FirstActionJacobians(np.array(plan.u[0], dtype=float), state, rows, plan.status)

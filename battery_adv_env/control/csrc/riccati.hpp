@@ -1,0 +1,278 @@
+// The LQ problem by a Riccati recursion: factorisation and one right-hand side.
+//
+//     min sum_t 1/2 u'(R2 + diag wu_t) u + qu_t'u + sum_{t>=1} 1/2 x'(Q2 + diag wx_t) x + qx_t'x
+//     s.t. x_{t+1} = A x_t + B u_t + e_t, x_0 = xstart, u_t[i] = ufix_t[i] where fixed_t[i]
+//
+// in O(T (n + m)^3) with small LDL' loops and Joseph-form updates (accurate when barrier
+// weights reach 1e12). Input entries that are fixed are held exactly.
+#pragma once
+
+#include "common.hpp"
+
+namespace bae {
+
+// In-place LDL' of the leading ``m x m`` block of ``L`` (leading dimension ``ld``); false if
+// not positive definite. Below the diagonal: the unit lower factor; on it: ``1 / D``.
+inline bool ldl(double* L, int m, int ld) {
+    for (int j = 0; j < m; ++j) {
+        double d = L[j * ld + j];
+        for (int k = 0; k < j; ++k) d -= L[j * ld + k] * L[j * ld + k] * L[k * ld + k];
+        if (!(d > 0.0)) return false;
+        const double inv = 1.0 / d;
+        L[j * ld + j] = inv;
+        for (int i = j + 1; i < m; ++i) {
+            double acc = L[i * ld + j];
+            for (int k = 0; k < j; ++k) acc -= L[i * ld + k] * L[j * ld + k] * L[k * ld + k];
+            L[i * ld + j] = acc;
+        }
+    }
+    for (int j = 0; j < m; ++j)
+        for (int i = j + 1; i < m; ++i) L[i * ld + j] *= L[j * ld + j];
+    return true;
+}
+
+// Solve ``L D L' y = b`` in place (``L`` from `ldl`).
+inline void ldl_solve(const double* L, double* b, int m, int ld) {
+    for (int i = 0; i < m; ++i) {
+        double acc = b[i];
+        for (int k = 0; k < i; ++k) acc -= L[i * ld + k] * b[k];
+        b[i] = acc;
+    }
+    for (int i = 0; i < m; ++i) b[i] *= L[i * ld + i];
+    for (int i = m - 1; i >= 0; --i) {
+        double acc = b[i];
+        for (int k = i + 1; k < m; ++k) acc -= L[k * ld + i] * b[k];
+        b[i] = acc;
+    }
+}
+
+// The model's matrices (``Q2 = 2 Q``, ``R2 = 2 R``).
+struct Model {
+    const double *A, *B, *C, *Q2, *R2;
+};
+
+// A Riccati factorisation and its back-substitution vectors, for ``T`` stages.
+struct Factor {
+    double* P;    // (T + 1, n, n)
+    double* Huu;  // (T, m, m)
+    double* Lc;   // (T, m, m)
+    double* Kg;   // (T, m, n)
+    double* Acl;  // (T, n, n)
+    double* pv;   // (T + 1, n)
+    double* kv;   // (T, m)
+    static std::size_t size(long T, long n, long m) {
+        return (T + 1) * n * n + 2 * T * m * m + T * m * n + T * n * n + (T + 1) * n + T * m;
+    }
+    // Carve a factor out of ``size`` contiguous doubles.
+    static Factor on(double* p, long T, long n, long m) {
+        Factor f;
+        f.P = p, p += (T + 1) * n * n;
+        f.Huu = p, p += T * m * m;
+        f.Lc = p, p += T * m * m;
+        f.Kg = p, p += T * m * n;
+        f.Acl = p, p += T * n * n;
+        f.pv = p, p += (T + 1) * n;
+        f.kv = p;
+        return f;
+    }
+    static Factor scratch(long T, long n, long m) { return on(bae::scratch(size(T, n, m)), T, n, m); }
+};
+
+// Joseph form ``P_t = Q_t + K' Hu K + Acl' P_{t+1} Acl`` (symmetric by construction).
+template <class D>
+inline void joseph(D d, const Model& M, const double* wx, const double* wu, long t, const Factor& F,
+                   double* PAc, double* HK) {
+    const int n = d.n(), m = d.m();
+    const double* Pn = F.P + (t + 1) * n * n;
+    const double* K = F.Kg + t * m * n;
+    const double* Ac = F.Acl + t * n * n;
+    double* Pt = F.P + t * n * n;
+    for (int i = 0; i < n; ++i)
+        for (int j = 0; j < n; ++j) {
+            double acc = 0.0;
+            for (int k = 0; k < n; ++k) acc += Pn[i * n + k] * Ac[k * n + j];
+            PAc[i * n + j] = acc;
+        }
+    for (int i = 0; i < m; ++i)
+        for (int j = 0; j < n; ++j) {
+            double acc = wu[t * m + i] * K[i * n + j];
+            for (int k = 0; k < m; ++k) acc += M.R2[i * m + k] * K[k * n + j];
+            HK[i * n + j] = acc;
+        }
+    for (int i = 0; i < n; ++i)
+        for (int j = i; j < n; ++j) {
+            double acc = M.Q2[i * n + j];
+            for (int k = 0; k < m; ++k) acc += K[k * n + i] * HK[k * n + j];
+            for (int k = 0; k < n; ++k) acc += Ac[k * n + i] * PAc[k * n + j];
+            Pt[i * n + j] = (i == j) ? acc + wx[t * n + i] : acc;
+        }
+    for (int i = 0; i < n; ++i)
+        for (int j = 0; j < i; ++j) Pt[i * n + j] = Pt[j * n + i];
+}
+
+// Backward Riccati factorisation (matrices only); false on a non-PD pivot.
+//
+// ``wx`` (T+1, n) (row 0 unused), ``wu`` / ``fixed`` (T, m).
+template <class D>
+bool riccati_factor(D d, long T, const Model& M, const double* wx, const double* wu,
+                    const std::uint8_t* fixed, const Factor& F) {
+    const int n = d.n(), m = d.m();
+    ArenaScope scope;
+    double* PB = scratch(n * m);
+    double* G = scratch(m * n);
+    double* PAc = scratch(n * n);
+    double* HK = scratch(m * n);
+    double* L = scratch(m * m);
+    double* col = scratch(m);
+    for (int i = 0; i < n; ++i) {
+        for (int j = 0; j < n; ++j) F.P[(T * n + i) * n + j] = M.Q2[i * n + j];
+        F.P[(T * n + i) * n + i] += wx[T * n + i];
+    }
+    for (long t = T - 1; t >= 0; --t) {
+        const double* Pn = F.P + (t + 1) * n * n;
+        const std::uint8_t* fx = fixed + t * m;
+        for (int i = 0; i < n; ++i)
+            for (int j = 0; j < m; ++j) {
+                double acc = 0.0;
+                for (int k = 0; k < n; ++k) acc += Pn[i * n + k] * M.B[k * m + j];
+                PB[i * m + j] = acc;
+            }
+        double* H = F.Huu + t * m * m;
+        for (int i = 0; i < m; ++i)
+            for (int j = 0; j < m; ++j) {
+                double acc = M.R2[i * m + j] + (i == j ? wu[t * m + i] : 0.0);
+                for (int k = 0; k < n; ++k) acc += M.B[k * m + i] * PB[k * m + j];
+                H[i * m + j] = acc;
+                L[i * m + j] = (fx[i] || fx[j]) ? (i == j ? 1.0 : 0.0) : acc;
+            }
+        for (int i = 0; i < m; ++i)
+            for (int j = 0; j < n; ++j) {
+                double acc = 0.0;
+                for (int k = 0; k < n; ++k) acc += PB[k * m + i] * M.A[k * n + j];
+                G[i * n + j] = acc;
+            }
+        if (!ldl(L, m, m)) return false;
+        double* Lt = F.Lc + t * m * m;
+        for (int k = 0; k < m * m; ++k) Lt[k] = L[k];
+        double* K = F.Kg + t * m * n;
+        for (int j = 0; j < n; ++j) {
+            for (int i = 0; i < m; ++i) col[i] = fx[i] ? 0.0 : -G[i * n + j];
+            ldl_solve(L, col, m, m);
+            for (int i = 0; i < m; ++i) K[i * n + j] = col[i];
+        }
+        double* Ac = F.Acl + t * n * n;
+        for (int i = 0; i < n; ++i)
+            for (int j = 0; j < n; ++j) {
+                double acc = M.A[i * n + j];
+                for (int k = 0; k < m; ++k) acc += M.B[i * m + k] * K[k * n + j];
+                Ac[i * n + j] = acc;
+            }
+        if (t >= 1) joseph(d, M, wx, wu, t, F, PAc, HK);
+    }
+    return true;
+}
+
+// ``cf = sum_{i fixed} (K_t' Hu_t + Acl_t' P_{t+1} B)[:, i] ufix_t[i]``, ``Hu = R2 + diag wu``.
+template <class D>
+inline void fixed_term(D d, const Model& M, const double* wu, const std::uint8_t* fixed,
+                       const double* ufix, const Factor& F, long t, double* pb, double* cf) {
+    const int n = d.n(), m = d.m();
+    const double* Pn = F.P + (t + 1) * n * n;
+    const double* K = F.Kg + t * m * n;
+    const double* Ac = F.Acl + t * n * n;
+    for (int j = 0; j < n; ++j) cf[j] = 0.0;
+    for (int i = 0; i < m; ++i) {
+        if (!fixed[t * m + i]) continue;
+        const double f = ufix[t * m + i];
+        for (int k = 0; k < n; ++k) {
+            double acc = 0.0;
+            for (int q = 0; q < n; ++q) acc += Pn[k * n + q] * M.B[q * m + i];
+            pb[k] = acc;
+        }
+        for (int j = 0; j < n; ++j) {
+            double acc = 0.0;
+            for (int k = 0; k < m; ++k)
+                acc += K[k * n + j] * (M.R2[k * m + i] + (k == i ? wu[t * m + i] : 0.0));
+            for (int k = 0; k < n; ++k) acc += Ac[k * n + j] * pb[k];
+            cf[j] += acc * f;
+        }
+    }
+}
+
+// Back-substitution and forward pass for one right-hand side (after `riccati_factor`).
+//
+// Fills ``x`` (T+1, n), ``u`` (T, m) and the costates ``lam`` (T+1, n) (row 0 unused).
+template <class D>
+void riccati_solve(D d, long T, const Model& M, const double* wu, const std::uint8_t* fixed,
+                   const double* ufix, const Factor& F, const double* qx, const double* qu,
+                   const double* e, const double* xstart, double* x, double* u, double* lam) {
+    const int n = d.n(), m = d.m();
+    ArenaScope scope;
+    double* w = scratch(n);
+    double* pb = scratch(n);
+    double* cf = scratch(n);
+    double* pv = F.pv;
+    double* kv = F.kv;
+    for (int i = 0; i < n; ++i) pv[T * n + i] = qx[T * n + i];
+    for (long t = T - 1; t >= 0; --t) {
+        const double* Pn = F.P + (t + 1) * n * n;
+        for (int i = 0; i < n; ++i) {
+            double acc = pv[(t + 1) * n + i];
+            for (int k = 0; k < n; ++k) acc += Pn[i * n + k] * e[t * n + k];
+            w[i] = acc;  // p_{t+1} + P_{t+1} e_t
+        }
+        double* k_t = kv + t * m;
+        const double* H = F.Huu + t * m * m;
+        const std::uint8_t* fx = fixed + t * m;
+        for (int i = 0; i < m; ++i) {
+            if (fx[i]) {
+                k_t[i] = ufix[t * m + i];
+            } else {
+                double acc = -qu[t * m + i];
+                for (int k = 0; k < n; ++k) acc -= M.B[k * m + i] * w[k];
+                for (int j = 0; j < m; ++j)
+                    if (fx[j]) acc -= H[i * m + j] * ufix[t * m + j];
+                k_t[i] = acc;
+            }
+        }
+        ldl_solve(F.Lc + t * m * m, k_t, m, m);
+        if (t >= 1) {
+            fixed_term(d, M, wu, fixed, ufix, F, t, pb, cf);
+            const double* K = F.Kg + t * m * n;
+            const double* Ac = F.Acl + t * n * n;
+            for (int j = 0; j < n; ++j) {
+                double acc = qx[t * n + j] + cf[j];
+                for (int k = 0; k < m; ++k) acc += K[k * n + j] * qu[t * m + k];
+                for (int k = 0; k < n; ++k) acc += Ac[k * n + j] * w[k];
+                pv[t * n + j] = acc;
+            }
+        }
+    }
+    // forward pass: u_t = K_t x_t + k_t, lam_t = P_t x_t + p_t, x_{t+1} = Acl_t x_t + B k_t + e_t
+    for (int i = 0; i < n; ++i) x[i] = xstart[i];
+    for (long t = 0; t < T; ++t) {
+        const double* K = F.Kg + t * m * n;
+        const double* Ac = F.Acl + t * n * n;
+        const double* xt = x + t * n;
+        for (int i = 0; i < m; ++i) {
+            double acc = kv[t * m + i];
+            for (int j = 0; j < n; ++j) acc += K[i * n + j] * xt[j];
+            u[t * m + i] = acc;
+        }
+        double* xn = x + (t + 1) * n;
+        for (int i = 0; i < n; ++i) {
+            double acc = e[t * n + i];
+            for (int j = 0; j < m; ++j) acc += M.B[i * m + j] * kv[t * m + j];
+            for (int j = 0; j < n; ++j) acc += Ac[i * n + j] * xt[j];
+            xn[i] = acc;
+        }
+        const double* Pn = F.P + (t + 1) * n * n;
+        for (int i = 0; i < n; ++i) {
+            double acc = pv[(t + 1) * n + i];
+            for (int j = 0; j < n; ++j) acc += Pn[i * n + j] * xn[j];
+            lam[(t + 1) * n + i] = acc;
+        }
+    }
+}
+
+}  // namespace bae

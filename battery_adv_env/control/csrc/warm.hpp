@@ -1,0 +1,181 @@
+// The warm-started solve across calls, and the batch loops.
+//
+// A controller re-plans on nearby problems, whose active sets differ in a few entries at most.
+// `warm_solve` starts the active-set rounds from the active set of the previous plan
+// (`record_active_set`) and accepts the result only if the KKT test does (residual <=
+// `KKT_OPTIMAL`): it is then the same unique optimum as a cold solve.
+//
+// State (Python-owned arrays, see `battery_adv_env.control.qp.warm`): ``state_i = [ucode (T m),
+// xact (nc)]``, ``state_f = [gsign (T m), energy row binds, tol_p, tol_d]``, the cache ``[the
+// factor slots (`Slots`), ufix, zx, zu]``; result buffer ``[u, g, zul, zuu (T m each), x, lam,
+// zxl, zxu ((T + 1) n each; row 0 of the last three unused)]``.
+#pragma once
+
+#include "ipm.hpp"
+
+namespace bae {
+
+// A result buffer's parts.
+inline Point buffer_point(double* buf, long T, long n, long m) {
+    const long k = T * m, s = (T + 1) * n;
+    return {buf, buf + 4 * k, buf + 4 * k + s, buf + 2 * k, buf + 3 * k,
+            buf + 4 * k + 2 * s, buf + 4 * k + 3 * s, buf + k, 0.0};
+}
+
+// Whether ``max|x0| + gain max|S| <= limit`` with both below 1e100.
+inline bool screened(const Problem& P, const double* x0, const double* S) {
+    double sx = 0.0, ss = 0.0;
+    for (int i = 0; i < P.n; ++i) sx = std::max(sx, std::abs(x0[i]));
+    for (long k = 0; k < long(P.T) * P.p; ++k) ss = std::max(ss, std::abs(S[k]));
+    return sx < 1e100 && ss < 1e100 && sx + P.gain * ss <= P.limit;
+}
+
+// Write the active set of a solution into ``(state_i, state_f)``.
+//
+// Entries at a bound with a positive multiplier are at that bound, zero entries of a binding
+// energy row (of open sign) are held at zero, state rows with a positive multiplier hold; the
+// sign tolerances are 1e-9 times the solution's primal and dual scales.
+inline void record_active_set(const Problem& P, const Point& pt, i64* state_i, double* state_f) {
+    const long T = P.T, n = P.n, m = P.m;
+    const double E = P.E;
+    double xs = std::isfinite(E) ? std::max(1.0, E) : 1.0;
+    double gs = std::max(1.0, std::abs(pt.nuE));
+    for (long k = 0; k < T * m; ++k) {
+        xs = std::max(xs, std::abs(pt.u[k]));
+        gs = std::max(gs, std::max(std::abs(pt.zul[k]), std::abs(pt.zuu[k])));
+    }
+    for (long k = n; k < (T + 1) * n; ++k) {
+        xs = std::max(xs, std::abs(pt.x[k]));
+        gs = std::max(gs, std::max(std::max(std::abs(pt.lam[k]), std::abs(pt.zxl[k])),
+                                   std::abs(pt.zxu[k])));
+    }
+    const bool e_act = std::isfinite(E) && pt.nuE > 0.0;
+    const double tol = 1e-9 * xs;
+    for (long k = 0; k < T * m; ++k) {
+        const double ui = pt.u[k];
+        i64 cd = 0;
+        if (P.fixed[k])
+            cd = 4;
+        else if (pt.zul[k] > 0.0 && std::abs(ui - P.ulo[k]) <= tol)
+            cd = 1;
+        else if (pt.zuu[k] > 0.0 && std::abs(ui - P.uhi[k]) <= tol)
+            cd = 2;
+        else if (e_act && P.esg[k] == 0.0 && std::abs(ui) <= tol)
+            cd = 3;
+        state_i[k] = cd;
+        const double gsign = P.esg[k] != 0.0 ? P.esg[k] : (ui >= 0.0 ? 1.0 : -1.0);
+        state_f[k] = cd == 0 ? gsign : 0.0;
+    }
+    for (long j = 0; j < P.nc; ++j) {
+        const i64 q = P.idx[j];
+        const bool act = P.kind[j] == KIND_X && (P.sgn[j] > 0 ? pt.zxu[q] : pt.zxl[q]) > 0.0;
+        state_i[T * m + j] = act ? 1 : 0;
+    }
+    state_f[T * m] = e_act ? 1.0 : 0.0;
+    state_f[T * m + 1] = tol;
+    state_f[T * m + 2] = 1e-9 * gs;
+}
+
+struct WarmOutcome {
+    int code;
+    long rounds;
+    double nuE, kkt, J, violation;
+};
+
+// Solve from the stored active set (updated in place); fill ``buf``.
+//
+// ``code`` is `CODE_OPTIMAL` only if the KKT test accepts the point; `CODE_BAD_INPUT` if ``x0``
+// or ``S`` is not finite or fails the overflow screen.
+template <class D>
+WarmOutcome warm_solve(D d, const Problem& P, const double* x0, const double* S, i64* state_i,
+                       double* state_f, double* cache, long cache_len, long max_rounds,
+                       double* buf) {
+    const long T = P.T, n = P.n, m = P.m, nc = P.nc;
+    ArenaScope scope;
+    double* c = scratch(T * n);
+    if (!forcing_term(P, x0, S, c) || !screened(P, x0, S)) return {CODE_BAD_INPUT, 0, 0.0, INF, INF, INF};
+    const Model M{P.A, P.B, P.C, P.Q2, P.R2};
+    const Limits L{P.ulo, P.uhi, P.xlo, P.xhi, P.E};
+    const Rows R{P.kind, P.idx, P.sgn, P.h, P.nc};
+    const bool has_E = P.has_E();
+    std::uint8_t* epi = bytes(T * m);
+    for (long k = 0; k < T * m; ++k) epi[k] = has_E && P.esg[k] == 0.0 && P.fixed[k] == 0;
+    ActiveSet as{state_i, state_f, state_f[T * m] != 0.0};
+    std::uint8_t* xact = bytes(nc);
+    for (long j = 0; j < nc; ++j) xact[j] = state_i[T * m + j] != 0;
+    Slots slots = Slots::on(cache, T, n, m);
+    double* extra = cache + cache_len - 2 * T * m - (T + 1) * n;
+    PolishWork w;
+    w.pt = buffer_point(buf, T, n, m);
+    w.ufix = extra;
+    w.zx = extra + T * m;
+    w.zu = extra + T * m + (T + 1) * n;
+    w.fixed = bytes(T * m);
+    // stationarity tolerance inf: the full KKT test below decides acceptance
+    const RoundSettings st{state_f[T * m + 1], state_f[T * m + 2], max_rounds, INF};
+    Point out{};
+    RoundResult rr = active_set_rounds(d, T, M, c, x0, L, R, epi, as, xact, st, slots, w, out);
+    state_f[T * m] = as.e_act ? 1.0 : 0.0;
+    for (long j = 0; j < nc; ++j) state_i[T * m + j] = xact[j] ? 1 : 0;
+    if (!rr.ok) return {CODE_FAILED, rr.rounds, out.nuE, INF, INF, INF};
+    Point& b = w.pt;
+    if (out.u != b.u) {  // the last round ran on arena arrays (active state rows): copy its point
+        copy(b.u, out.u, T * m);
+        copy(b.g, out.g, T * m);
+        copy(b.zul, out.zul, T * m);
+        copy(b.zuu, out.zuu, T * m);
+        copy(b.lam, out.lam, (T + 1) * n);
+        copy(b.zxl, out.zxl, (T + 1) * n);
+        copy(b.zxu, out.zxu, (T + 1) * n);
+    }
+    b.nuE = out.nuE;
+    Certificate cert = certificate(d, T, M, c, x0, L, b);
+    const int code = cert.kkt <= KKT_OPTIMAL ? CODE_OPTIMAL : CODE_INACCURATE;
+    return {code, rr.rounds, out.nuE, cert.kkt, cert.J, cert.violation};
+}
+
+// Warm-started batch solves for box-constrained MPC (no state bounds, no energy budget).
+//
+// Problem ``k`` starts from the active set ``ucodes[k]`` (updated in place to the last one
+// tried); exact sign tests, at most ``rounds + 1`` rounds, and the KKT residual (at most
+// ``tol``) decides: ``ok[k]`` and ``U[k]`` are set.
+template <class D>
+void warm_solve_batch(D d, const Problem& P, long N, const double* X0, const double* S,
+                      i64* ucodes, double tol, long rounds, double* U, std::uint8_t* ok) {
+    const long T = P.T, n = P.n, m = P.m, p = P.p;
+    const Model M{P.A, P.B, P.C, P.Q2, P.R2};
+    const Limits L{P.ulo, P.uhi, P.xlo, P.xhi, INF};
+    const Rows R{nullptr, nullptr, nullptr, nullptr, 0};
+    ArenaScope scope;
+    double* gsign = zeros(T * m);
+    std::uint8_t* epi = bytes(T * m);
+    double* c = scratch(T * n);
+    double* x = scratch((T + 1) * n);
+    for (long k = 0; k < N; ++k) {
+        ArenaScope each;
+        for (long t = 0; t < T; ++t)
+            for (long i = 0; i < n; ++i) {
+                double acc = 0.0;
+                for (long j = 0; j < p; ++j) acc += P.C[i * p + j] * S[(k * T + t) * p + j];
+                c[t * n + i] = acc;
+            }
+        ActiveSet as{ucodes + k * T * m, gsign, false};
+        const RoundSettings st{0.0, 0.0, rounds + 1, INF};
+        PolishWork unused{};
+        Point out{};
+        RoundResult rr = active_set_rounds(d, T, M, c, X0 + k * n, L, R, epi, as, nullptr, st,
+                                           Slots{}, unused, out);
+        ok[k] = 0;
+        if (rr.ok) {
+            Point chk = out;
+            chk.x = x;
+            chk.nuE = 0.0;
+            if (certificate(d, T, M, c, X0 + k * n, L, chk).kkt <= tol) {
+                ok[k] = 1;
+                copy(U + k * T * m, out.u, T * m);
+            }
+        }
+    }
+}
+
+}  // namespace bae
