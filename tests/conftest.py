@@ -6,6 +6,13 @@ import os
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+# CI runs the same examples every time (a red CI is then a reproducible one); elsewhere hypothesis
+# explores new ones on every run.
+settings.register_profile("ci", derandomize=True, print_blob=True)
+if os.environ.get("CI") == "true":
+    settings.load_profile("ci")
 
 _DEFAULT_PJM_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "pjm"
 

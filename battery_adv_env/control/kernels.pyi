@@ -16,14 +16,20 @@ def solve_mpc(
     buf: np.ndarray,
     general: bool,
 ) -> tuple[int, int, bool, float, float, float, float, float]: ...
-def warm_solve(
+
+class _WarmHandle: ...
+
+def warm_state(
     fdata: np.ndarray,
     idata: np.ndarray,
-    x0: np.ndarray,
-    S: np.ndarray,
     state_i: np.ndarray,
     state_f: np.ndarray,
     cache: np.ndarray,
+) -> _WarmHandle: ...
+def warm_solve(
+    handle: _WarmHandle,
+    x0: np.ndarray,
+    S: np.ndarray,
     max_rounds: int,
     buf: np.ndarray,
     general: bool,

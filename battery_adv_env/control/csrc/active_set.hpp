@@ -14,7 +14,7 @@
 // followed by the responses ``U`` (T m), ``X`` and ``L`` ((T + 1) n) of the energy row.
 #pragma once
 
-#include "polish.hpp"
+#include "schur.hpp"
 
 namespace bae {
 
@@ -235,11 +235,20 @@ inline bool update_states(const Rows& R, std::uint8_t* xact, const Point& pt, do
 // arena arrays, and ``out`` points at the last round's point either way (valid until the
 // caller's `ArenaScope` ends). ``ok``: a primal-dual feasible point was reached (its input
 // stationarity within ``S.stat_tol``).
+// The Schur rounds a warm solve may take (`schur_polish`): the kept responses, this call's base
+// plan and the permanently fixed inputs. ``cache == nullptr``: none.
+struct SchurUse {
+    const SchurCache* cache = nullptr;
+    SchurCall* call = nullptr;
+    const std::uint8_t* perm = nullptr;
+};
+
 template <class D>
 RoundResult active_set_rounds(D d, long T, const Model& M, const double* c, const double* x0,
                               const Limits& L, const Rows& R, const std::uint8_t* epi,
                               ActiveSet& as, std::uint8_t* xact, const RoundSettings& S,
-                              const Slots& slots, PolishWork& w, Point& out) {
+                              const Slots& slots, PolishWork& w, Point& out,
+                              const SchurUse& schur = SchurUse{}) {
     const int n = d.n(), m = d.m();
     const bool has_E = std::isfinite(L.E);
     bool has_x = false;  // without state rows the rows' passes are skipped
@@ -252,10 +261,21 @@ RoundResult active_set_rounds(D d, long T, const Model& M, const double* c, cons
     for (long rnd = 0; rnd < S.max_rounds; ++rnd) {
         if (has_x && rnd > 0) rows = state_rows(R, xact);
         bool ok;
-        if (slots.K > 0 && rows.count == 0) {
-            long s = slots.find(T, m, as);
-            const bool factored = s >= 0;
-            if (!factored) s = slots.claim();
+        // a kept factorisation of this active set first: one back-substitution, the same
+        // arithmetic as the cold solve's polish (a warm plan on a problem met before is then
+        // bitwise the cold one); else the Schur rounds on the base factorisation; else factor
+        const long hit = (slots.K > 0 && rows.count == 0) ? slots.find(T, m, as) : -1;
+        int by_schur = -1;
+        if (hit < 0 && schur.cache != nullptr && !has_x) {
+            by_schur = schur_polish(d, T, M, c, x0, L, as, schur.perm, *schur.cache, *schur.call, w);
+            ok = by_schur == 1;
+            out = w.pt;
+        }
+        if (by_schur >= 0) {
+            // solved (or found degenerate) on the base factorisation
+        } else if (slots.K > 0 && rows.count == 0) {
+            const bool factored = hit >= 0;
+            const long s = factored ? hit : slots.claim();
             ok = polish_on(d, T, M, c, x0, L, as, as.e_act, rows, slots.factor(s, T, n, m),
                            slots.coupling(s, T, n, m), w, factored);
             if (ok && !factored) slots.store(s, T, m, as);

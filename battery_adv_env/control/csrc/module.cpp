@@ -63,31 +63,66 @@ PyObject* py_solve_mpc(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
                          out.nuE, o.mu, o.kkt, o.J, o.violation);
 }
 
-PyObject* py_warm_solve(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
-    if (!arg_count(nargs, 10, "warm_solve")) return nullptr;
-    Buf fb, ib, x0b, Sb, sib, sfb, cb, bb;
+// A controller's warm-start state, its buffers held for the life of the handle (numpy cannot
+// resize an array whose buffer is exported, so the pointers stay valid), checked once.
+struct WarmHandle {
+    Buf fb, ib, sib, sfb, cb;
     Problem P;
-    if (!problem_arg(args, fb, ib, P)) return nullptr;
+};
+
+const char* const WARM_CAPSULE = "battery_adv_env.control.kernels.warm";
+
+void warm_handle_free(PyObject* capsule) {
+    delete static_cast<WarmHandle*>(PyCapsule_GetPointer(capsule, WARM_CAPSULE));
+}
+
+PyObject* py_warm_state(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
+    if (!arg_count(nargs, 5, "warm_state")) return nullptr;
+    auto* h = new WarmHandle;
+    Problem& P = h->P;
+    bool ok = problem_arg(args, h->fb, h->ib, P);
     const long T = P.T, n = P.n, m = P.m;
-    long max_rounds;
-    bool general;
-    if (!x0b.get(args[2], "x0", Item::F64, false, n) ||
-        !Sb.get(args[3], "S", Item::F64, false, T * P.p) ||
-        !sib.get(args[4], "state_i", Item::I64, true, T * m + P.nc) ||
-        !sfb.get(args[5], "state_f", Item::F64, true, T * m + 3) ||
-        !cb.get(args[6], "cache", Item::F64, true) || !as_long(args[7], "max_rounds", max_rounds) ||
-        !bb.get(args[8], "buf", Item::F64, true, 4 * T * m + 4 * (T + 1) * n) ||
-        !as_bool(args[9], "general", general))
-        return nullptr;
-    const long K = cb.count() > 0 ? long(cb.f64()[0]) : -1;
-    if (K < 0 || cb.count() != 1 + K * (2 + 2 * T * m + Slots::slot_size(T, n, m)) + 2 * T * m +
-                                    (T + 1) * n) {
-        PyErr_SetString(PyExc_ValueError, "`cache` does not have the layout of `new_state`");
+    ok = ok && h->sib.get(args[2], "state_i", Item::I64, true, T * m + P.nc) &&
+         h->sfb.get(args[3], "state_f", Item::F64, true, T * m + 3) &&
+         h->cb.get(args[4], "cache", Item::F64, true);
+    if (ok) {
+        const long K = h->cb.count() > 0 ? long(h->cb.f64()[0]) : -1;
+        if (K != slot_count(T, n, m) || h->cb.count() != cache_length(T, n, m)) {
+            PyErr_SetString(PyExc_ValueError, "`cache` does not have the layout of `new_state`");
+            ok = false;
+        }
+    }
+    if (!ok) {
+        delete h;
         return nullptr;
     }
+    PyObject* capsule = PyCapsule_New(h, WARM_CAPSULE, warm_handle_free);
+    if (capsule == nullptr) delete h;
+    return capsule;
+}
+
+PyObject* py_warm_solve(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
+    if (!arg_count(nargs, 6, "warm_solve")) return nullptr;
+    auto* h = static_cast<WarmHandle*>(PyCapsule_GetPointer(args[0], WARM_CAPSULE));
+    if (h == nullptr) {
+        PyErr_Clear();
+        PyErr_SetString(PyExc_TypeError, "`state` must be a handle of `warm_state`");
+        return nullptr;
+    }
+    const Problem& P = h->P;
+    const long T = P.T, n = P.n, m = P.m;
+    Buf x0b, Sb, bb;
+    long max_rounds;
+    bool general;
+    if (!x0b.get(args[1], "x0", Item::F64, false, n) ||
+        !Sb.get(args[2], "S", Item::F64, false, T * P.p) ||
+        !as_long(args[3], "max_rounds", max_rounds) ||
+        !bb.get(args[4], "buf", Item::F64, true, 4 * T * m + 4 * (T + 1) * n) ||
+        !as_bool(args[5], "general", general))
+        return nullptr;
     WarmOutcome o = dispatch(P, general, [&](auto d) {
-        return warm_solve(d, P, x0b.f64(), Sb.f64(), sib.i64(), sfb.f64(), cb.f64(),
-                          long(cb.count()), max_rounds, bb.f64());
+        return warm_solve(d, P, x0b.f64(), Sb.f64(), h->sib.i64(), h->sfb.f64(), h->cb.f64(),
+                          long(h->cb.count()), max_rounds, bb.f64());
     });
     return Py_BuildValue("(lldddd)", long(o.code), o.rounds, o.nuE, o.kkt, o.J, o.violation);
 }
@@ -162,7 +197,7 @@ PyObject* py_objective_violation(PyObject*, PyObject* const* args, Py_ssize_t na
 }
 
 PyObject* py_solve_batch(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
-    if (!arg_count(nargs, 9, "solve_batch")) return nullptr;
+    if (!arg_count(nargs, 10, "solve_batch")) return nullptr;
     Buf fb, ib, X0b, Sb, oib, ofb, bb, ob;
     Problem P;
     if (!problem_arg(args, fb, ib, P)) return nullptr;
@@ -170,12 +205,14 @@ PyObject* py_solve_batch(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
     if (!X0b.get(args[2], "X0", Item::F64, false)) return nullptr;
     const long N = long(X0b.count() / n);
     const long size = 4 * T * m + 4 * (T + 1) * n;
+    long warm_rounds;
     bool general;
     if (X0b.count() != N * n || !Sb.get(args[3], "S", Item::F64, false, N * T * P.p) ||
         !oib.get(args[4], "out_i", Item::I64, true, N * 3) ||
         !ofb.get(args[5], "out_f", Item::F64, true, N * 4) ||
         !bb.get(args[6], "bufs", Item::F64, true, N * size) ||
-        !ob.get(args[7], "opts", Item::F64, false, 4) || !as_bool(args[8], "general", general)) {
+        !ob.get(args[7], "opts", Item::F64, false, 4) ||
+        !as_long(args[8], "warm_rounds", warm_rounds) || !as_bool(args[9], "general", general)) {
         if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "`X0` must have shape (N, n)");
         return nullptr;
     }
@@ -183,14 +220,7 @@ PyObject* py_solve_batch(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
     const IPMSettings st{1e-10, 60, true, ob.f64(), &no_trace, 0};
     Py_BEGIN_ALLOW_THREADS
     dispatch(P, general, [&](auto d) {
-        for (long i = 0; i < N; ++i) {
-            Point out = buffer_point(bb.f64() + i * size, T, n, m);
-            Outcome o = solve_mpc(d, P, X0b.f64() + i * n, Sb.f64() + i * T * P.p, st, out);
-            i64* oi = oib.i64() + 3 * i;
-            double* of = ofb.f64() + 4 * i;
-            oi[0] = o.code, oi[1] = o.iters, oi[2] = o.polished ? 1 : 0;
-            of[0] = out.nuE, of[1] = o.kkt, of[2] = o.J, of[3] = o.violation;
-        }
+        solve_batch(d, P, N, X0b.f64(), Sb.f64(), oib.i64(), ofb.f64(), bb.f64(), st, warm_rounds);
         return 0;
     });
     Py_END_ALLOW_THREADS
@@ -230,15 +260,17 @@ PyObject* py_warm_solve_batch(PyObject*, PyObject* const* args, Py_ssize_t nargs
 PyMethodDef methods[] = {
     BAE_FN(solve_mpc, "solve_mpc(fdata, idata, x0, S, tol, max_iter, polish, trace, opts, buf, "
                       "general) -> (code, iterations, polished, nuE, mu, kkt, J, violation)"),
-    BAE_FN(warm_solve, "warm_solve(fdata, idata, x0, S, state_i, state_f, cache, max_rounds, buf, "
-                       "general) -> (code, rounds, nuE, kkt, J, violation)"),
+    BAE_FN(warm_state, "warm_state(fdata, idata, state_i, state_f, cache) -> handle: the warm "
+                       "start's arrays, held and checked once"),
+    BAE_FN(warm_solve, "warm_solve(handle, x0, S, max_rounds, buf, general) -> (code, rounds, "
+                       "nuE, kkt, J, violation)"),
     BAE_FN(record_active_set, "record_active_set(fdata, idata, u, x, lam, zul, zuu, zxl, zxu, g, "
                               "nuE, state_i, state_f)"),
     BAE_FN(certificate, "certificate(fdata, idata, x0, S, u, x, lam, zul, zuu, zxl, zxu, g, nuE) "
                         "-> (kkt, J, violation); x is filled with the roll-out"),
     BAE_FN(objective_violation, "objective_violation(fdata, idata, u, x) -> (J, violation)"),
-    BAE_FN(solve_batch, "solve_batch(fdata, idata, X0, S, out_i, out_f, bufs, opts, general); "
-                        "releases the GIL"),
+    BAE_FN(solve_batch, "solve_batch(fdata, idata, X0, S, out_i, out_f, bufs, opts, warm_rounds, "
+                        "general); each problem warm-started from the last; releases the GIL"),
     BAE_FN(warm_solve_batch, "warm_solve_batch(fdata, idata, X0, S, ucodes, tol, rounds, U, ok); "
                              "releases the GIL"),
     BAE_SENSITIVITY_METHODS

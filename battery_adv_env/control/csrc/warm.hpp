@@ -104,6 +104,14 @@ WarmOutcome warm_solve(D d, const Problem& P, const double* x0, const double* S,
     std::uint8_t* xact = bytes(nc);
     for (long j = 0; j < nc; ++j) xact[j] = state_i[T * m + j] != 0;
     Slots slots = Slots::on(cache, T, n, m);
+    SchurCache sc = SchurCache::on(cache + 1 + slots.K * (slots.width + slots.slot), T, n, m);
+    SchurCall call;
+    std::uint8_t* perm = bytes(T * m);
+    bool has_x = false;
+    for (long k = 0; k < T * m; ++k) perm[k] = P.fixed[k] != 0;
+    for (long j = 0; j < nc; ++j) has_x = has_x || P.kind[j] == KIND_X;
+    SchurUse schur;
+    if (sc.usable() && !has_x) schur = {&sc, &call, perm};
     double* extra = cache + cache_len - 2 * T * m - (T + 1) * n;
     PolishWork w;
     w.pt = buffer_point(buf, T, n, m);
@@ -114,7 +122,8 @@ WarmOutcome warm_solve(D d, const Problem& P, const double* x0, const double* S,
     // stationarity tolerance inf: the full KKT test below decides acceptance
     const RoundSettings st{state_f[T * m + 1], state_f[T * m + 2], max_rounds, INF};
     Point out{};
-    RoundResult rr = active_set_rounds(d, T, M, c, x0, L, R, epi, as, xact, st, slots, w, out);
+    RoundResult rr =
+        active_set_rounds(d, T, M, c, x0, L, R, epi, as, xact, st, slots, w, out, schur);
     state_f[T * m] = as.e_act ? 1.0 : 0.0;
     for (long j = 0; j < nc; ++j) state_i[T * m + j] = xact[j] ? 1 : 0;
     if (!rr.ok) return {CODE_FAILED, rr.rounds, out.nuE, INF, INF, INF};
@@ -132,6 +141,62 @@ WarmOutcome warm_solve(D d, const Problem& P, const double* x0, const double* S,
     Certificate cert = certificate(d, T, M, c, x0, L, b);
     const int code = cert.kkt <= KKT_OPTIMAL ? CODE_OPTIMAL : CODE_INACCURATE;
     return {code, rr.rounds, out.nuE, cert.kkt, cert.J, cert.violation};
+}
+
+// The factorisations a controller of these sizes keeps (as `qp.slot_count`).
+inline long slot_count(long T, long n, long m) {
+    return std::max(1L, std::min(4L, (1L << 18) / Slots::slot_size(T, n, m)));
+}
+
+// Length of a warm start's cache array (as `qp.new_state`).
+inline long cache_length(long T, long n, long m) {
+    const long K = slot_count(T, n, m);
+    return 1 + K * (2 + 2 * T * m + Slots::slot_size(T, n, m)) + SchurCache::size(T, n, m) +
+           2 * T * m + (T + 1) * n;
+}
+
+// Solve N problems of one controller in turn, each warm-started from the last optimal one.
+//
+// The batch's own warm state (as a controller's, but local to this call and thread) starts
+// empty: the first problem, and any the warm start misses, is solved cold by the interior point
+// method, and an optimal result's active set is recorded for the next. ``warm_rounds = 0``
+// solves every problem cold. Row ``i`` of ``out_i`` gets ``(code, iterations or rounds,
+// polished)``, of ``out_f`` ``(nuE, kkt, J, violation)``, of ``bufs`` the result buffer.
+template <class D>
+void solve_batch(D d, const Problem& P, long N, const double* X0, const double* S, i64* out_i,
+                 double* out_f, double* bufs, const IPMSettings& st, long warm_rounds) {
+    const long T = P.T, n = P.n, m = P.m, size = 4 * T * m + 4 * (T + 1) * n;
+    std::vector<i64> state_i(T * m + P.nc, 0);
+    std::vector<double> state_f(T * m + 3, 0.0);
+    const long len = cache_length(T, n, m);
+    std::vector<double> cache(warm_rounds > 0 ? len : 1, 0.0);
+    cache[0] = double(slot_count(T, n, m));
+    bool valid = false;
+    for (long i = 0; i < N; ++i) {
+        const double* x0 = X0 + i * n;
+        const double* Si = S + i * T * P.p;
+        double* buf = bufs + i * size;
+        i64* oi = out_i + 3 * i;
+        double* of = out_f + 4 * i;
+        if (valid) {
+            WarmOutcome w = warm_solve(d, P, x0, Si, state_i.data(), state_f.data(), cache.data(),
+                                       len, warm_rounds, buf);
+            if (w.code == CODE_OPTIMAL) {
+                oi[0] = w.code, oi[1] = w.rounds, oi[2] = 1;
+                of[0] = w.nuE, of[1] = w.kkt, of[2] = w.J, of[3] = w.violation;
+                continue;
+            }
+            valid = w.code == CODE_BAD_INPUT;  // refused before the rounds: the state is kept
+        }
+        Point out = buffer_point(buf, T, n, m);
+        Outcome o = solve_mpc(d, P, x0, Si, st, out);
+        oi[0] = o.code, oi[1] = o.iters, oi[2] = o.polished ? 1 : 0;
+        of[0] = out.nuE, of[1] = o.kkt, of[2] = o.J, of[3] = o.violation;
+        if (o.code == CODE_OPTIMAL && warm_rounds > 0) {
+            record_active_set(P, out, state_i.data(), state_f.data());
+            valid = true;
+        }
+    }
 }
 
 // Warm-started batch solves for box-constrained MPC (no state bounds, no energy budget).

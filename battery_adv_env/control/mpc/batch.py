@@ -22,6 +22,7 @@ import numpy as np
 from battery_adv_env._validation import as_real_array
 from battery_adv_env.control import kernels, qp
 from battery_adv_env.control.base import Plan
+from battery_adv_env.control.mpc.warm_start import WARM_ROUNDS
 
 __all__ = [
     "PARALLEL_MIN_BATCH",
@@ -207,7 +208,8 @@ def _run_kernel(ctrl: Any, X0: np.ndarray, S: np.ndarray, a: dict[str, np.ndarra
 
     def run(sl: slice) -> None:
         kernels.solve_batch(ctrl._fdata, ctrl._idata, X0[sl], S[sl], a["i"][sl], a["f"][sl],
-                            a["buf"][sl], ctrl._opts, False)  # fmt: skip
+                            a["buf"][sl], ctrl._opts, WARM_ROUNDS if ctrl.warm_start else 0,
+                            False)  # fmt: skip
 
     run_chunks(X0.shape[0], run)
 

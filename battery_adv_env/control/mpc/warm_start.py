@@ -135,6 +135,7 @@ class WarmStart:
         self._shape = (T, p)
         self._flat = (T,) if p == 1 else (T, p)  # a 1-D forecast is accepted when p == 1
         self._state = qp.new_state(T, n, m, nc)
+        self._handle = kernels.warm_state(fdata, idata, *self._state)  # checked once, held
         self._valid = False
         self._x0 = np.zeros(n)
         self._scalar_x0 = n == 1
@@ -142,6 +143,17 @@ class WarmStart:
         self._views = (slice(0, k), (T, m), slice(4 * k, 4 * k + (T + 1) * n), (T + 1, n))
         self._limits = (certificate.violation_tol, certificate.cost_limit)
         self.layout = WARM_LAYOUT
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickle (and copy) the arrays; the kernels' handle on them is made anew."""
+        state = self.__dict__.copy()
+        del state["_handle"]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """Restore the arrays and make the kernels' handle on them."""
+        self.__dict__.update(state)
+        self._handle = kernels.warm_state(self._fdata, self._idata, *self._state)
 
     def try_plan(self, x0: Any, forecast: Any) -> Plan | None:
         """The warm plan for raw ``plan`` arguments, or None (no state, unusual input, a miss).
@@ -169,7 +181,7 @@ class WarmStart:
         buf = np.empty(self._size)
         S = forecast if forecast.ndim == 2 else forecast.reshape(self._shape)
         code, rounds, nuE, kkt, obj, viol = kernels.warm_solve(
-            self._fdata, self._idata, x0v, S, *self._state, WARM_ROUNDS, buf, False
+            self._handle, x0v, S, WARM_ROUNDS, buf, False
         )
         if code == qp.CODE_BAD_INPUT:
             return None  # refused before the rounds: the full checks decide, the state is kept

@@ -11,9 +11,10 @@ Layouts (row-major, shapes as in `battery_adv_env.control.qp.solve.solve_mpc`):
 ``idata = [T, n, m, p, nc, kind (nc), idx (nc), fixed (T m)]``, ``fdata = [E,
 gain, limit, A, B, C, Q2, R2, ulo, uhi, xlo, xhi, sgn (nc), h (nc), esg]``;
 state ``state_i = [ucode (T m), xact (nc)]``, ``state_f = [gsign (T m), energy
-row binds, tol_p, tol_d]`` and the cache ``[K, K keys, K factor slots, ufix, zx,
-zu]``: the factorisations of the last `slot_count` active sets without active
-state rows, each keyed by which inputs are fixed, the energy row's signs and
+row binds, tol_p, tol_d]`` and the cache ``[K, K keys, K factor slots, the Schur
+rounds' base factorisation and responses (`schur_size`), ufix, zx, zu]``: the
+factorisations of the last `slot_count` active sets without active state rows,
+each keyed by which inputs are fixed, the energy row's signs and
 whether it binds (a controller re-planning on nearby problems moves between a
 handful of active sets: on the solver benchmark's hot loop 300 forecasts have 3
 distinct ones); the result buffer ``[u, g, zul, zuu (T m each), x, lam, zxl, zxu
@@ -25,12 +26,14 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
+    "SCHUR_MAX_INPUTS",
     "SLOTS",
     "cache_size",
     "new_state",
     "pack_problem",
     "result_size",
     "result_views",
+    "schur_size",
     "slot_count",
 ]
 
@@ -95,10 +98,32 @@ def result_size(T: int, n: int, m: int) -> int:
     return 4 * T * m + 4 * (T + 1) * n
 
 
+#: Problems with at most this many input entries ``T m`` keep the Schur rounds' responses.
+SCHUR_MAX_INPUTS = 512
+
+
+def schur_size(T: int, n: int, m: int) -> int:
+    """Length of the Schur rounds' part of the cache array (0 above `SCHUR_MAX_INPUTS`).
+
+    The base factorisation (only the inputs with ``u_lo == u_hi`` fixed), the
+    responses to a unit cost on each input (u and costate parts) as they are
+    met, and the energy row's response (``csrc/schur.hpp``).
+
+    Example:
+        >>> schur_size(24, 1, 1) > 0, schur_size(1000, 1, 1)
+        (True, 0)
+    """
+    k, s = T * m, (T + 1) * n
+    if k > SCHUR_MAX_INPUTS:
+        return 0
+    factor = (T + 1) * n * n + 2 * T * m * m + T * m * n + T * n * n + (T + 1) * n + T * m
+    return 2 + factor + k + k * k + k * s + 2 * k + s
+
+
 def new_state(T: int, n: int, m: int, nc: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Empty warm-start state arrays ``(state_i, state_f, cache)`` (see the layouts)."""
     slots = cache_size(T, n, m)
-    cache = np.zeros(slots + 2 * T * m + (T + 1) * n)
+    cache = np.zeros(slots + schur_size(T, n, m) + 2 * T * m + (T + 1) * n)
     cache[0] = slot_count(T, n, m)
     return np.zeros(T * m + nc, dtype=np.int64), np.zeros(T * m + 3), cache
 

@@ -100,6 +100,7 @@ def certificate(
     """
     T, n = int(idata[0]), int(idata[1])
     x = np.empty((T + 1, n))
+
     def c(a: np.ndarray) -> np.ndarray:
         return np.ascontiguousarray(a, dtype=float)
 
