@@ -5,7 +5,8 @@ Every benchmark returns rows ``{"name", "ours_ms", "reference", "reference_ms",
 ratios, never single timings). Set ``OPENBLAS_NUM_THREADS=1`` (the Makefile
 does): multi-threaded BLAS on these small matrices is 10-100x slower here.
 
-The benchmarks live in one module per layer: `battery_adv_env.bench.mpc`,
+The benchmarks live in one module per layer: `battery_adv_env.bench.first_call`
+(each controller kind's first call in a fresh process), `battery_adv_env.bench.mpc`,
 `battery_adv_env.bench.attacks`, `battery_adv_env.bench.defenses`,
 `battery_adv_env.bench.vector`, `battery_adv_env.bench.evaluation` and
 `battery_adv_env.bench.adversary_env`; `BENCHMARKS` lists them (imported lazily).
@@ -27,6 +28,7 @@ __all__ = ["BENCHMARKS", "format_rows", "median_ms", "run_benchmarks", "select_b
 
 #: (module, function) pairs; each function takes ``repeats`` and returns rows.
 BENCHMARKS: list[tuple[str, str]] = [
+    ("battery_adv_env.bench.first_call", "bench_first_call"),
     ("battery_adv_env.bench.mpc", "bench_mpc"),
     ("battery_adv_env.bench.mpc", "bench_jacobian"),
     ("battery_adv_env.bench.attacks", "bench_cost_attack"),

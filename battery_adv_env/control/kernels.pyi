@@ -67,15 +67,17 @@ def certificate(
 def objective_violation(
     fdata: np.ndarray, idata: np.ndarray, u: np.ndarray, x: np.ndarray
 ) -> tuple[float, float]: ...
+def warm_prepare(handle: _WarmHandle) -> bool: ...
 def solve_batch(
-    fdata: np.ndarray,
-    idata: np.ndarray,
+    handle: _WarmHandle,
     X0: np.ndarray,
     S: np.ndarray,
     out_i: np.ndarray,
     out_f: np.ndarray,
     bufs: np.ndarray,
     opts: np.ndarray,
+    warm_rounds: int,
+    start: bool,
     general: bool,
 ) -> None: ...
 def warm_solve_batch(

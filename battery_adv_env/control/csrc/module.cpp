@@ -76,6 +76,15 @@ void warm_handle_free(PyObject* capsule) {
     delete static_cast<WarmHandle*>(PyCapsule_GetPointer(capsule, WARM_CAPSULE));
 }
 
+WarmHandle* warm_handle(PyObject* obj) {
+    auto* h = static_cast<WarmHandle*>(PyCapsule_GetPointer(obj, WARM_CAPSULE));
+    if (h == nullptr) {
+        PyErr_Clear();
+        PyErr_SetString(PyExc_TypeError, "`state` must be a handle of `warm_state`");
+    }
+    return h;
+}
+
 PyObject* py_warm_state(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
     if (!arg_count(nargs, 5, "warm_state")) return nullptr;
     auto* h = new WarmHandle;
@@ -103,12 +112,8 @@ PyObject* py_warm_state(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
 
 PyObject* py_warm_solve(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
     if (!arg_count(nargs, 6, "warm_solve")) return nullptr;
-    auto* h = static_cast<WarmHandle*>(PyCapsule_GetPointer(args[0], WARM_CAPSULE));
-    if (h == nullptr) {
-        PyErr_Clear();
-        PyErr_SetString(PyExc_TypeError, "`state` must be a handle of `warm_state`");
-        return nullptr;
-    }
+    WarmHandle* h = warm_handle(args[0]);
+    if (h == nullptr) return nullptr;
     const Problem& P = h->P;
     const long T = P.T, n = P.n, m = P.m;
     Buf x0b, Sb, bb;
@@ -196,31 +201,64 @@ PyObject* py_objective_violation(PyObject*, PyObject* const* args, Py_ssize_t na
     return Py_BuildValue("(dd)", J, viol);
 }
 
+// The Schur rounds' part of a handle's cache (unusable for large problems or with state rows).
+SchurCache schur_of(const WarmHandle& h) {
+    const Problem& P = h.P;
+    for (long j = 0; j < P.nc; ++j)
+        if (P.kind[j] == KIND_X) return SchurCache{};
+    const long K = slot_count(P.T, P.n, P.m);
+    const long at = 1 + K * (2 + 2 * long(P.T) * P.m + Slots::slot_size(P.T, P.n, P.m));
+    return SchurCache::on(h.cb.f64() + at, P.T, P.n, P.m);
+}
+
+PyObject* py_warm_prepare(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
+    if (!arg_count(nargs, 1, "warm_prepare")) return nullptr;
+    WarmHandle* h = warm_handle(args[0]);
+    if (h == nullptr) return nullptr;
+    const Problem& P = h->P;
+    SchurCache sc = schur_of(*h);
+    if (!sc.usable()) Py_RETURN_FALSE;
+    ArenaScope scope;
+    std::uint8_t* perm = bytes(long(P.T) * P.m);
+    for (long k = 0; k < long(P.T) * P.m; ++k) perm[k] = P.fixed[k] != 0;
+    const Model M{P.A, P.B, P.C, P.Q2, P.R2};
+    const bool ok = dispatch(P, false, [&](auto d) { return schur_prepare(d, M, sc, perm); });
+    return PyBool_FromLong(ok);
+}
+
 PyObject* py_solve_batch(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
     if (!arg_count(nargs, 10, "solve_batch")) return nullptr;
-    Buf fb, ib, X0b, Sb, oib, ofb, bb, ob;
-    Problem P;
-    if (!problem_arg(args, fb, ib, P)) return nullptr;
+    WarmHandle* h = warm_handle(args[0]);
+    if (h == nullptr) return nullptr;
+    const Problem& P = h->P;
     const long T = P.T, n = P.n, m = P.m;
-    if (!X0b.get(args[2], "X0", Item::F64, false)) return nullptr;
+    Buf X0b, Sb, oib, ofb, bb, ob;
+    if (!X0b.get(args[1], "X0", Item::F64, false)) return nullptr;
     const long N = long(X0b.count() / n);
     const long size = 4 * T * m + 4 * (T + 1) * n;
     long warm_rounds;
-    bool general;
-    if (X0b.count() != N * n || !Sb.get(args[3], "S", Item::F64, false, N * T * P.p) ||
-        !oib.get(args[4], "out_i", Item::I64, true, N * 3) ||
-        !ofb.get(args[5], "out_f", Item::F64, true, N * 4) ||
-        !bb.get(args[6], "bufs", Item::F64, true, N * size) ||
-        !ob.get(args[7], "opts", Item::F64, false, 4) ||
-        !as_long(args[8], "warm_rounds", warm_rounds) || !as_bool(args[9], "general", general)) {
+    bool start, general;
+    if (X0b.count() != N * n || !Sb.get(args[2], "S", Item::F64, false, N * T * P.p) ||
+        !oib.get(args[3], "out_i", Item::I64, true, N * 3) ||
+        !ofb.get(args[4], "out_f", Item::F64, true, N * 4) ||
+        !bb.get(args[5], "bufs", Item::F64, true, N * size) ||
+        !ob.get(args[6], "opts", Item::F64, false, 4) ||
+        !as_long(args[7], "warm_rounds", warm_rounds) || !as_bool(args[8], "start", start) ||
+        !as_bool(args[9], "general", general)) {
         if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "`X0` must have shape (N, n)");
         return nullptr;
     }
     double no_trace = 0.0;
     const IPMSettings st{1e-10, 60, true, ob.f64(), &no_trace, 0};
+    // the responses are shared (read only) once `warm_prepare` has kept every one of them
+    SchurCache sc = schur_of(*h);
+    bool prepared = sc.usable() && sc.head[0] != 0.0;
+    for (long k = 0; prepared && k < T * m; ++k) prepared = P.fixed[k] != 0 || sc.have[k] != 0.0;
     Py_BEGIN_ALLOW_THREADS
     dispatch(P, general, [&](auto d) {
-        solve_batch(d, P, N, X0b.f64(), Sb.f64(), oib.i64(), ofb.f64(), bb.f64(), st, warm_rounds);
+        solve_batch(d, P, N, X0b.f64(), Sb.f64(), oib.i64(), ofb.f64(), bb.f64(), st, warm_rounds,
+                    start ? h->sib.i64() : nullptr, start ? h->sfb.f64() : nullptr,
+                    prepared ? &sc : nullptr);
         return 0;
     });
     Py_END_ALLOW_THREADS
@@ -269,8 +307,11 @@ PyMethodDef methods[] = {
     BAE_FN(certificate, "certificate(fdata, idata, x0, S, u, x, lam, zul, zuu, zxl, zxu, g, nuE) "
                         "-> (kkt, J, violation); x is filled with the roll-out"),
     BAE_FN(objective_violation, "objective_violation(fdata, idata, u, x) -> (J, violation)"),
-    BAE_FN(solve_batch, "solve_batch(fdata, idata, X0, S, out_i, out_f, bufs, opts, warm_rounds, "
-                        "general); each problem warm-started from the last; releases the GIL"),
+    BAE_FN(warm_prepare, "warm_prepare(handle) -> bool: factor the Schur rounds' base and keep "
+                         "every input's response, so batch threads share them"),
+    BAE_FN(solve_batch, "solve_batch(handle, X0, S, out_i, out_f, bufs, opts, warm_rounds, start, "
+                        "general); each problem warm-started from the last (the first from the "
+                        "handle's active set if start); releases the GIL"),
     BAE_FN(warm_solve_batch, "warm_solve_batch(fdata, idata, X0, S, ucodes, tol, rounds, U, ok); "
                              "releases the GIL"),
     BAE_SENSITIVITY_METHODS

@@ -98,6 +98,38 @@ void ensure_column(D d, const Model& M, const SchurCache& sc, const std::uint8_t
     sc.have[k] = 1.0;
 }
 
+// Factor the base and keep every input's response (O(T^2) once): afterwards the shared part of
+// the cache (base, have, Vu, Vl) is only read, so threads may use it at once (`thread_view`).
+template <class D>
+bool schur_prepare(D d, const Model& M, const SchurCache& sc, const std::uint8_t* perm) {
+    const long km = sc.T * sc.m;
+    if (sc.head[0] == 0.0) {
+        ArenaScope scope;
+        if (!riccati_factor(d, sc.T, M, zeros((sc.T + 1) * sc.n), zeros(km), perm, sc.base))
+            return false;
+        sc.head[0] = 1.0;
+    }
+    for (long k = 0; k < km; ++k)
+        if (!perm[k]) ensure_column(d, M, sc, perm, k);
+    return true;
+}
+
+// Doubles of a thread's own part of a prepared cache (`thread_view`).
+inline long thread_part(long T, long n, long m) { return 2 + 2 * T * m + (T + 1) * n; }
+
+// A view of a prepared cache whose energy response (the part rounds write) is the thread's own
+// ``local`` (`thread_part` doubles, zero on first use).
+inline SchurCache thread_view(const SchurCache& shared, double* local) {
+    SchurCache c = shared;
+    const long k = shared.T * shared.m;
+    c.head = local;
+    c.head[0] = 1.0;
+    c.Eg = local + 2;
+    c.Eu = local + 2 + k;
+    c.El = local + 2 + 2 * k;
+    return c;
+}
+
 // Solve on the active set ``as`` by the Schur rounds into ``w.pt``.
 //
 // Returns 1 (solved), 0 (a singular Schur complement: the active set is degenerate) or -1

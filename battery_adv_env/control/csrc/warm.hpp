@@ -11,6 +11,8 @@
 // zxl, zxu ((T + 1) n each; row 0 of the last three unused)]``.
 #pragma once
 
+#include <algorithm>
+
 #include "ipm.hpp"
 
 namespace bae {
@@ -86,10 +88,13 @@ struct WarmOutcome {
 //
 // ``code`` is `CODE_OPTIMAL` only if the KKT test accepts the point; `CODE_BAD_INPUT` if ``x0``
 // or ``S`` is not finite or fails the overflow screen.
+//
+// ``shared`` (may be null): the Schur rounds' responses to use instead of the cache's own (a
+// batch thread's `thread_view` of its controller's prepared cache).
 template <class D>
 WarmOutcome warm_solve(D d, const Problem& P, const double* x0, const double* S, i64* state_i,
                        double* state_f, double* cache, long cache_len, long max_rounds,
-                       double* buf) {
+                       double* buf, const SchurCache* shared = nullptr) {
     const long T = P.T, n = P.n, m = P.m, nc = P.nc;
     ArenaScope scope;
     double* c = scratch(T * n);
@@ -104,7 +109,9 @@ WarmOutcome warm_solve(D d, const Problem& P, const double* x0, const double* S,
     std::uint8_t* xact = bytes(nc);
     for (long j = 0; j < nc; ++j) xact[j] = state_i[T * m + j] != 0;
     Slots slots = Slots::on(cache, T, n, m);
-    SchurCache sc = SchurCache::on(cache + 1 + slots.K * (slots.width + slots.slot), T, n, m);
+    SchurCache sc = shared != nullptr
+                        ? *shared
+                        : SchurCache::on(cache + 1 + slots.K * (slots.width + slots.slot), T, n, m);
     SchurCall call;
     std::uint8_t* perm = bytes(T * m);
     bool has_x = false;
@@ -157,21 +164,32 @@ inline long cache_length(long T, long n, long m) {
 
 // Solve N problems of one controller in turn, each warm-started from the last optimal one.
 //
-// The batch's own warm state (as a controller's, but local to this call and thread) starts
-// empty: the first problem, and any the warm start misses, is solved cold by the interior point
-// method, and an optimal result's active set is recorded for the next. ``warm_rounds = 0``
-// solves every problem cold. Row ``i`` of ``out_i`` gets ``(code, iterations or rounds,
-// polished)``, of ``out_f`` ``(nuE, kkt, J, violation)``, of ``bufs`` the result buffer.
+// The batch's own warm state (a copy of the controller's, local to this call and thread)
+// starts from the controller's last active set when ``start`` (else the first problem, and any
+// the warm start misses, is solved cold by the interior point method, and an optimal result's
+// active set is recorded for the next); the Schur rounds read the controller's prepared
+// responses (``shared``, may be null). ``warm_rounds = 0`` solves every problem cold. Row ``i``
+// of ``out_i`` gets ``(code, iterations or rounds, polished)``, of ``out_f`` ``(nuE, kkt, J,
+// violation)``, of ``bufs`` the result buffer.
 template <class D>
 void solve_batch(D d, const Problem& P, long N, const double* X0, const double* S, i64* out_i,
-                 double* out_f, double* bufs, const IPMSettings& st, long warm_rounds) {
+                 double* out_f, double* bufs, const IPMSettings& st, long warm_rounds,
+                 const i64* start_i, const double* start_f, const SchurCache* shared) {
     const long T = P.T, n = P.n, m = P.m, size = 4 * T * m + 4 * (T + 1) * n;
     std::vector<i64> state_i(T * m + P.nc, 0);
     std::vector<double> state_f(T * m + 3, 0.0);
     const long len = cache_length(T, n, m);
-    std::vector<double> cache(warm_rounds > 0 ? len : 1, 0.0);
+    std::vector<double> cache(warm_rounds > 0 ? len : 1, 0.0);  // its Schur part unused if shared
     cache[0] = double(slot_count(T, n, m));
+    std::vector<double> local(shared != nullptr ? thread_part(T, n, m) : 0, 0.0);
+    SchurCache view;
+    if (shared != nullptr) view = thread_view(*shared, local.data());
     bool valid = false;
+    if (start_i != nullptr && warm_rounds > 0) {
+        std::copy(start_i, start_i + state_i.size(), state_i.begin());
+        std::copy(start_f, start_f + state_f.size(), state_f.begin());
+        valid = true;
+    }
     for (long i = 0; i < N; ++i) {
         const double* x0 = X0 + i * n;
         const double* Si = S + i * T * P.p;
@@ -180,7 +198,7 @@ void solve_batch(D d, const Problem& P, long N, const double* X0, const double* 
         double* of = out_f + 4 * i;
         if (valid) {
             WarmOutcome w = warm_solve(d, P, x0, Si, state_i.data(), state_f.data(), cache.data(),
-                                       len, warm_rounds, buf);
+                                       len, warm_rounds, buf, shared != nullptr ? &view : nullptr);
             if (w.code == CODE_OPTIMAL) {
                 oi[0] = w.code, oi[1] = w.rounds, oi[2] = 1;
                 of[0] = w.nuE, of[1] = w.kkt, of[2] = w.J, of[3] = w.violation;

@@ -169,11 +169,7 @@ class PlanBatch:
             raise IndexError(f"`i` must be an integer in [-{N}, {N - 1}], got {i!r}")
         i = int(i) % N
         if i not in self._plans:
-            a = self._arrays
-            ints, fl = a["i"][i], a["f"][i]
-            out = (ints[0], ints[1], a["u"][i], a["x"][i], a["lam"][i], a["zul"][i], a["zuu"][i],
-                   a["zxl"][i], a["zxu"][i], fl[0], a["g"][i], fl[1], bool(ints[2]), 0.0, fl[2],
-                   fl[3])  # fmt: skip
+            out = _kernel_out(self._arrays, i)
             self._plans[i] = self._ctrl._plan_from_kernel(out, "optimal")
         return self._plans[i]
 
@@ -204,14 +200,44 @@ def run_chunks(N: int, run: Any) -> None:
 
 
 def _run_kernel(ctrl: Any, X0: np.ndarray, S: np.ndarray, a: dict[str, np.ndarray]) -> None:
-    """Run the compiled batch loop on the problems, split over `THREADS` threads when large."""
+    """Run the compiled batch loop on the problems, split over `THREADS` threads when large.
+
+    Each thread's problems are warm-started in turn, the first from the controller's
+    last active set (solving one problem first and keeping its active set when the
+    controller has none yet).
+    """
+    rounds = WARM_ROUNDS if ctrl.warm_start else 0
+    warm = ctrl._warm
+    start = rounds > 0 and warm.active_set() is not None
+    first = 0
+    if rounds and not start and X0.shape[0] > 1:
+        # no active set yet: solve one problem, keep its active set, start every thread from it
+        _solve_rows(warm, X0, S, a, slice(0, 1), ctrl._opts, rounds, False)
+        first = 1
+        if a["i"][0, 0] == qp.CODE_OPTIMAL:
+            warm.record(_kernel_out(a, 0))
+            start = True
+    if rounds and X0.shape[0] - first >= PARALLEL_MIN_BATCH:
+        kernels.warm_prepare(warm.handle)  # the threads then share the Schur rounds' responses
 
     def run(sl: slice) -> None:
-        kernels.solve_batch(ctrl._fdata, ctrl._idata, X0[sl], S[sl], a["i"][sl], a["f"][sl],
-                            a["buf"][sl], ctrl._opts, WARM_ROUNDS if ctrl.warm_start else 0,
-                            False)  # fmt: skip
+        rows = slice(sl.start + first, sl.stop + first)
+        _solve_rows(warm, X0, S, a, rows, ctrl._opts, rounds, start)
 
-    run_chunks(X0.shape[0], run)
+    run_chunks(X0.shape[0] - first, run)
+
+
+def _solve_rows(warm: Any, X0, S, a: dict, sl: slice, opts, rounds: int, start: bool) -> None:
+    kernels.solve_batch(warm.handle, X0[sl], S[sl], a["i"][sl], a["f"][sl], a["buf"][sl], opts,
+                        rounds, start, False)  # fmt: skip
+
+
+def _kernel_out(a: dict, i: int) -> tuple:
+    """Problem ``i``'s result in the layout of `battery_adv_env.control.qp.solve_mpc`."""
+    ints, fl = a["i"][i], a["f"][i]
+    return (ints[0], ints[1], a["u"][i], a["x"][i], a["lam"][i], a["zul"][i], a["zuu"][i],
+            a["zxl"][i], a["zxu"][i], fl[0], a["g"][i], fl[1], bool(ints[2]), 0.0, fl[2],
+            fl[3])  # fmt: skip
 
 
 def solve_batch(ctrl: Any, X0: np.ndarray, S: np.ndarray) -> tuple[dict[str, np.ndarray], dict]:

@@ -197,6 +197,15 @@ class WarmStart:
             u, x, mult, (rounds, kkt, True, obj, viol), "optimal", "riccati-ipm", True
         )
 
+    @property
+    def handle(self) -> Any:
+        """The compiled kernels' handle on this warm start's arrays (`kernels.warm_state`)."""
+        return self._handle
+
+    def active_set(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The stored active set ``(state_i, state_f)`` (read only), or None if there is none."""
+        return (self._state[0], self._state[1]) if self._valid else None
+
     def record(self, out: tuple) -> None:
         """Store the active set of a cold solve's optimal result ``out`` (of ``solve_mpc``)."""
         (_, _, u, x, lam, zul, zuu, zxl, zxu, nuE, g, *_rest) = out
