@@ -31,6 +31,7 @@ BENCHMARKS: list[tuple[str, str]] = [
     ("battery_adv_env.bench.first_call", "bench_first_call"),
     ("battery_adv_env.bench.mpc", "bench_mpc"),
     ("battery_adv_env.bench.mpc", "bench_jacobian"),
+    ("battery_adv_env.bench.solvers.batch", "bench_plan_batch"),
     ("battery_adv_env.bench.attacks", "bench_cost_attack"),
     ("battery_adv_env.bench.attacks", "bench_gradient_attack"),
     ("battery_adv_env.bench.attacks", "bench_closed_loop_gradient"),

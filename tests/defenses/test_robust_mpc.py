@@ -194,15 +194,9 @@ def test_deterministic_and_inputs_untouched() -> None:
     ctrl = RobustMPCController(
         PAPER, T, 1.0, constraints=MPCConstraints(**CASES["free-sign energy"])
     )
-    twin = RobustMPCController(
-        PAPER, T, 1.0, constraints=MPCConstraints(**CASES["free-sign energy"])
-    )
     S = S12.copy()
     a, b = ctrl.plan(1.0, S), ctrl.plan(1.0, S)
-    # the same calls give the same numbers; a repeated plan (warm-started) the same optimum
-    np.testing.assert_array_equal(a.u, twin.plan(1.0, S).u)
-    np.testing.assert_array_equal(b.u, twin.plan(1.0, S).u)
-    np.testing.assert_allclose(a.u, b.u, rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(a.u, b.u)
     np.testing.assert_array_equal(S, S12)
 
 

@@ -241,6 +241,7 @@ struct SchurUse {
     const SchurCache* cache = nullptr;
     SchurCall* call = nullptr;
     const std::uint8_t* perm = nullptr;
+    bool first = true;  // whether the first round may take them too
 };
 
 template <class D>
@@ -266,7 +267,7 @@ RoundResult active_set_rounds(D d, long T, const Model& M, const double* c, cons
         // bitwise the cold one); else the Schur rounds on the base factorisation; else factor
         const long hit = (slots.K > 0 && rows.count == 0) ? slots.find(T, m, as) : -1;
         int by_schur = -1;
-        if (hit < 0 && schur.cache != nullptr && !has_x) {
+        if (hit < 0 && schur.cache != nullptr && !has_x && (rnd > 0 || schur.first)) {
             by_schur = schur_polish(d, T, M, c, x0, L, as, schur.perm, *schur.cache, *schur.call, w);
             ok = by_schur == 1;
             out = w.pt;
@@ -310,13 +311,21 @@ RoundResult active_set_rounds(D d, long T, const Model& M, const double* c, cons
 // Guess the active set from an interior point iterate, then run `active_set_rounds`.
 //
 // A row is taken as active where ``z_j / s_j`` is large against the scales ``gs / xs``.
+// What an interior point iterate says of the active set: its inputs, slacks and multipliers
+// (``s``, ``z`` per row; ``sE``, ``zE`` of the energy row) and its dual and primal scales.
+struct IterateGuess {
+    const double *u, *s, *z;
+    double sE, zE, gs, xs;
+};
+
 template <class D>
 RoundResult polish_from_iterate(D d, long T, const Model& M, const double* c, const double* x0,
                                 const Limits& L, const Rows& R, const double* esg,
                                 const std::uint8_t* epi, const std::uint8_t* fixed,
-                                const double* u, const double* s, const double* z, double sE,
-                                double zE, double gs, double xs, long max_rounds, Point& out) {
+                                const IterateGuess& it, long max_rounds, Point& out) {
     const int m = d.m();
+    const double *u = it.u, *s = it.s, *z = it.z;
+    const double sE = it.sE, zE = it.zE, gs = it.gs, xs = it.xs;
     const long km = T * m;
     i64* ucode = ints(km);
     double* gsign = zeros(km);

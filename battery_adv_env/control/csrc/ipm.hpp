@@ -96,9 +96,9 @@ class IPM {
             if (S_.polish && gap < pg && pres < pg && dres < pg) {
                 ArenaScope scope;
                 Point pol{};
+                const IterateGuess guess{u_, s_, z_, ev_[0], ev_[1], gs, xs};
                 RoundResult rr = polish_from_iterate(d_, T, M_, c_, x0_, L_, R_, P_.esg, epi_,
-                                                     fixed_, u_, s_, z_, ev_[0], ev_[1], gs, xs,
-                                                     4, pol);
+                                                     fixed_, guess, 4, pol);
                 if (k < S_.trace_rows) S_.trace[k * 6 + 5] = rr.ok ? rr.rounds : -rr.rounds;
                 if (rr.ok) {
                     copy(out.u, pol.u, T * m);
@@ -155,8 +155,8 @@ class IPM {
     Outcome unconstrained(Point& out) {
         const long T = T_, n = n_, m = m_;
         if (!riccati_factor(d_, T, M_, wx_, wu_, fixed_, F_)) return failed(out, CODE_FAILED);
-        riccati_solve(d_, T, M_, wu_, fixed_, ufix_, F_, zero_qx_, zero_u_, c_, x0_, x_, out.u,
-                      out.lam);
+        riccati_solve(d_, T, M_, {wu_, fixed_, ufix_}, F_, {zero_qx_, zero_u_, c_, x0_},
+                      {x_, out.u, out.lam});
         zero_multipliers(T, n, m, out);
         out.nuE = 0.0;
         fixed_multipliers(d_, T, M_, fixed_, out);
@@ -202,8 +202,8 @@ class IPM {
         const long T = T_, m = m_;
         for (long k = 0; k < T * m; ++k)
             qu_[k] = epi_[k] ? -b_[k] / a_[k] * wE : P_.esg[k] * wE;
-        riccati_solve(d_, T, M_, wu_, fixed_, zero_u_, F_, zero_qx_, qu_, zero_nT_, zero_n_, dx1_,
-                      du1_, dlam1_);
+        riccati_solve(d_, T, M_, {wu_, fixed_, zero_u_}, F_, {zero_qx_, qu_, zero_nT_, zero_n_},
+                      {dx1_, du1_, dlam1_});
         double den = 1.0;
         for (long k = 0; k < T * m; ++k) {
             if (epi_[k])
@@ -257,7 +257,7 @@ class IPM {
         }
         for (long k = 0; k < T * m; ++k)
             if (epi_[k]) qu_[k] -= b_[k] / a_[k] * qtau_[k];
-        riccati_solve(d_, T, M_, wu_, fixed_, ufix, F_, qx_, qu_, rdyn, xstart, dx, du, dlam);
+        riccati_solve(d_, T, M_, {wu_, fixed_, ufix}, F_, {qx_, qu_, rdyn, xstart}, {dx, du, dlam});
         double sigma = 0.0;
         if (has_E_) {
             double num = 0.0;

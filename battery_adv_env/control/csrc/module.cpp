@@ -92,7 +92,7 @@ PyObject* py_warm_state(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
     bool ok = problem_arg(args, h->fb, h->ib, P);
     const long T = P.T, n = P.n, m = P.m;
     ok = ok && h->sib.get(args[2], "state_i", Item::I64, true, T * m + P.nc) &&
-         h->sfb.get(args[3], "state_f", Item::F64, true, T * m + 3) &&
+         h->sfb.get(args[3], "state_f", Item::F64, true, T * m + 4) &&
          h->cb.get(args[4], "cache", Item::F64, true);
     if (ok) {
         const long K = h->cb.count() > 0 ? long(h->cb.f64()[0]) : -1;
@@ -156,7 +156,7 @@ PyObject* py_record_active_set(PyObject*, PyObject* const* args, Py_ssize_t narg
     Point pt{};
     if (!point_args(args, 2, P, pts, false, pt) || !as_double(args[10], "nuE", pt.nuE) ||
         !sib.get(args[11], "state_i", Item::I64, true, long(P.T) * P.m + P.nc) ||
-        !sfb.get(args[12], "state_f", Item::F64, true, long(P.T) * P.m + 3))
+        !sfb.get(args[12], "state_f", Item::F64, true, long(P.T) * P.m + 4))
         return nullptr;
     record_active_set(P, pt, sib.i64(), sfb.f64());
     Py_RETURN_NONE;

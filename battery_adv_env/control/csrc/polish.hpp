@@ -75,8 +75,8 @@ void coupling_solves(D d, long T, const Model& M, const double* wu, const std::u
             fill(qu, T * m, 0.0);
             qx[rows.idx[r - off]] = 1.0;
         }
-        riccati_solve(d, T, M, wu, fixed, zero_u, F, qx, qu, zero_e, zero_x,
-                      coup.X + r * (T + 1) * n, coup.U + r * T * m, coup.L + r * (T + 1) * n);
+        riccati_solve(d, T, M, {wu, fixed, zero_u}, F, {qx, qu, zero_e, zero_x},
+                      {coup.X + r * (T + 1) * n, coup.U + r * T * m, coup.L + r * (T + 1) * n});
         if (r >= off) qx[rows.idx[r - off]] = 0.0;
     }
 }
@@ -185,7 +185,7 @@ bool polish_on(D d, long T, const Model& M, const double* c, const double* x0, c
     for (int i = 0; i < n; ++i) pt.lam[i] = 0.0;  // row 0 unused (the solve fills rows 1 .. T)
     pt.nuE = 0.0;
     if (!factored && !riccati_factor(d, T, M, w.zx, w.zu, w.fixed, F)) return false;
-    riccati_solve(d, T, M, w.zu, w.fixed, w.ufix, F, w.zx, w.zu, c, x0, pt.x, pt.u, pt.lam);
+    riccati_solve(d, T, M, {w.zu, w.fixed, w.ufix}, F, {w.zx, w.zu, c, x0}, {pt.x, pt.u, pt.lam});
     bool has_row_E = false;
     double dE = L.E;
     if (energy_row)

@@ -51,17 +51,16 @@ struct Model {
     const double *A, *B, *C, *Q2, *R2;
 };
 
-// A Riccati factorisation and its back-substitution vectors, for ``T`` stages.
+// A Riccati factorisation, for ``T`` stages (read only once made: a solve takes its
+// back-substitution vectors from its thread's scratch, so threads may share a factor).
 struct Factor {
     double* P;    // (T + 1, n, n)
     double* Huu;  // (T, m, m)
     double* Lc;   // (T, m, m)
     double* Kg;   // (T, m, n)
     double* Acl;  // (T, n, n)
-    double* pv;   // (T + 1, n)
-    double* kv;   // (T, m)
     static std::size_t size(long T, long n, long m) {
-        return (T + 1) * n * n + 2 * T * m * m + T * m * n + T * n * n + (T + 1) * n + T * m;
+        return (T + 1) * n * n + 2 * T * m * m + T * m * n + T * n * n;
     }
     // Carve a factor out of ``size`` contiguous doubles.
     static Factor on(double* p, long T, long n, long m) {
@@ -70,9 +69,7 @@ struct Factor {
         f.Huu = p, p += T * m * m;
         f.Lc = p, p += T * m * m;
         f.Kg = p, p += T * m * n;
-        f.Acl = p, p += T * n * n;
-        f.pv = p, p += (T + 1) * n;
-        f.kv = p;
+        f.Acl = p;
         return f;
     }
     static Factor scratch(long T, long n, long m) { return on(bae::scratch(size(T, n, m)), T, n, m); }
@@ -199,20 +196,41 @@ inline void fixed_term(D d, const Model& M, const double* wu, const std::uint8_t
     }
 }
 
-// Back-substitution and forward pass for one right-hand side (after `riccati_factor`).
-//
-// Fills ``x`` (T+1, n), ``u`` (T, m) and the costates ``lam`` (T+1, n) (row 0 unused).
+// Back-substitution and forward pass for one right-hand side (after `riccati_factor`), into
+// the trajectory ``out``.
+// The inputs' side of an LQ solve: the diagonal weights ``wu`` (T, m) the factor was made with,
+// which inputs are held (``fixed``, (T, m)) and at what values (``ufix``, read where held).
+struct Inputs {
+    const double* wu;
+    const std::uint8_t* fixed;
+    const double* ufix;
+};
+
+// A right-hand side: the linear costs ``qx`` (T + 1, n) and ``qu`` (T, m), the dynamics'
+// offsets ``e`` (T, n) and the start ``xstart`` (n).
+struct Rhs {
+    const double *qx, *qu, *e, *xstart;
+};
+
+// A trajectory: ``x`` (T + 1, n), ``u`` (T, m) and the costates ``lam`` (T + 1, n), row 0 unused.
+struct Traj {
+    double *x, *u, *lam;
+};
+
 template <class D>
-void riccati_solve(D d, long T, const Model& M, const double* wu, const std::uint8_t* fixed,
-                   const double* ufix, const Factor& F, const double* qx, const double* qu,
-                   const double* e, const double* xstart, double* x, double* u, double* lam) {
+void riccati_solve(D d, long T, const Model& M, const Inputs& in, const Factor& F, const Rhs& r,
+                   const Traj& out) {
     const int n = d.n(), m = d.m();
+    const double *wu = in.wu, *ufix = in.ufix, *qx = r.qx, *qu = r.qu, *e = r.e;
+    const std::uint8_t* fixed = in.fixed;
+    double *x = out.x, *u = out.u, *lam = out.lam;
+    const double* xstart = r.xstart;
     ArenaScope scope;
     double* w = scratch(n);
     double* pb = scratch(n);
     double* cf = scratch(n);
-    double* pv = F.pv;
-    double* kv = F.kv;
+    double* pv = scratch((T + 1) * n);  // p_t
+    double* kv = scratch(T * m);        // k_t
     for (int i = 0; i < n; ++i) pv[T * n + i] = qx[T * n + i];
     for (long t = T - 1; t >= 0; --t) {
         const double* Pn = F.P + (t + 1) * n * n;

@@ -82,7 +82,7 @@ void base_response(D d, const Model& M, const SchurCache& sc, const std::uint8_t
     double* zu = zeros(T * m);
     double* ze = zeros(T * n);
     double* x = scratch((T + 1) * n);
-    riccati_solve(d, T, M, zu, perm, zu, sc.base, zx, qu, ze, zx, x, u, lam);
+    riccati_solve(d, T, M, {zu, perm, zu}, sc.base, {zx, qu, ze, zx}, {x, u, lam});
     for (long i = 0; i < n; ++i) lam[i] = 0.0;  // row 0 unused
 }
 
@@ -162,7 +162,7 @@ int schur_polish(D d, long T, const Model& M, const double* c, const double* x0,
         double* zu = zeros(km);
         call.u0 = scratch(km);
         call.lam0 = scratch(s);
-        riccati_solve(d, T, M, zu, perm, L.ulo, sc.base, zx, zu, c, x0, x, call.u0, call.lam0);
+        riccati_solve(d, T, M, {zu, perm, L.ulo}, sc.base, {zx, zu, c, x0}, {x, call.u0, call.lam0});
         for (long i = 0; i < n; ++i) call.lam0[i] = 0.0;
         call.ready = true;
     }

@@ -58,8 +58,8 @@ void row_responses(D d, long T, const Model& M, const double* wu, const std::uin
             fill(qu, T * m, 0.0);
             qx[row_idx[r - off]] = 1.0;
         }
-        riccati_solve(d, T, M, wu, fixed, zu, F, qx, qu, ze, z0, Xj + r * (T + 1) * n,
-                      Uj + r * T * m, Lj);
+        riccati_solve(d, T, M, {wu, fixed, zu}, F, {qx, qu, ze, z0},
+                      {Xj + r * (T + 1) * n, Uj + r * T * m, Lj});
         if (!energy) qx[row_idx[r - off]] = 0.0;
     }
 }

@@ -5,8 +5,8 @@
 // (`record_active_set`) and accepts the result only if the KKT test does (residual <=
 // `KKT_OPTIMAL`): it is then the same unique optimum as a cold solve.
 //
-// State (Python-owned arrays, see `battery_adv_env.control.qp.warm`): ``state_i = [ucode (T m),
-// xact (nc)]``, ``state_f = [gsign (T m), energy row binds, tol_p, tol_d]``, the cache ``[the
+// State (Python-owned arrays, see `battery_adv_env.control.qp.packed`): ``state_i = [ucode (T m),
+// xact (nc)]``, ``state_f = [gsign (T m), energy row binds, tol_p, tol_d, recorded cold]``, the cache ``[the
 // factor slots (`Slots`), ufix, zx, zu]``; result buffer ``[u, g, zul, zuu (T m each), x, lam,
 // zxl, zxu ((T + 1) n each; row 0 of the last three unused)]``.
 #pragma once
@@ -76,6 +76,7 @@ inline void record_active_set(const Problem& P, const Point& pt, i64* state_i, d
     state_f[T * m] = e_act ? 1.0 : 0.0;
     state_f[T * m + 1] = tol;
     state_f[T * m + 2] = 1e-9 * gs;
+    state_f[T * m + 3] = 1.0;  // recorded from a cold solve
 }
 
 struct WarmOutcome {
@@ -129,9 +130,13 @@ WarmOutcome warm_solve(D d, const Problem& P, const double* x0, const double* S,
     // stationarity tolerance inf: the full KKT test below decides acceptance
     const RoundSettings st{state_f[T * m + 1], state_f[T * m + 2], max_rounds, INF};
     Point out{};
+    // an active set recorded from a cold solve gets its first round factored (or found kept):
+    // a warm plan of the problem the cold one solved is then bitwise the cold plan
+    schur.first = state_f[T * m + 3] == 0.0;
     RoundResult rr =
         active_set_rounds(d, T, M, c, x0, L, R, epi, as, xact, st, slots, w, out, schur);
     state_f[T * m] = as.e_act ? 1.0 : 0.0;
+    state_f[T * m + 3] = 0.0;
     for (long j = 0; j < nc; ++j) state_i[T * m + j] = xact[j] ? 1 : 0;
     if (!rr.ok) return {CODE_FAILED, rr.rounds, out.nuE, INF, INF, INF};
     Point& b = w.pt;
@@ -176,18 +181,21 @@ void solve_batch(D d, const Problem& P, long N, const double* X0, const double* 
                  double* out_f, double* bufs, const IPMSettings& st, long warm_rounds,
                  const i64* start_i, const double* start_f, const SchurCache* shared) {
     const long T = P.T, n = P.n, m = P.m, size = 4 * T * m + 4 * (T + 1) * n;
-    std::vector<i64> state_i(T * m + P.nc, 0);
-    std::vector<double> state_f(T * m + 3, 0.0);
-    const long len = cache_length(T, n, m);
-    std::vector<double> cache(warm_rounds > 0 ? len : 1, 0.0);  // its Schur part unused if shared
+    // the thread's scratch (kept across calls: no page faults, no unmapping under the other
+    // threads); with shared responses the cache needs no Schur part of its own
+    ArenaScope scope;
+    const long ni = T * m + P.nc, nf = T * m + 4;
+    i64* state_i = ints(ni);
+    double* state_f = zeros(nf);
+    const long len = cache_length(T, n, m) - (shared != nullptr ? SchurCache::size(T, n, m) : 0);
+    double* cache = zeros(warm_rounds > 0 ? len : 1);
     cache[0] = double(slot_count(T, n, m));
-    std::vector<double> local(shared != nullptr ? thread_part(T, n, m) : 0, 0.0);
     SchurCache view;
-    if (shared != nullptr) view = thread_view(*shared, local.data());
+    if (shared != nullptr) view = thread_view(*shared, zeros(thread_part(T, n, m)));
     bool valid = false;
     if (start_i != nullptr && warm_rounds > 0) {
-        std::copy(start_i, start_i + state_i.size(), state_i.begin());
-        std::copy(start_f, start_f + state_f.size(), state_f.begin());
+        std::copy(start_i, start_i + ni, state_i);
+        std::copy(start_f, start_f + nf, state_f);
         valid = true;
     }
     for (long i = 0; i < N; ++i) {
@@ -197,8 +205,8 @@ void solve_batch(D d, const Problem& P, long N, const double* X0, const double* 
         i64* oi = out_i + 3 * i;
         double* of = out_f + 4 * i;
         if (valid) {
-            WarmOutcome w = warm_solve(d, P, x0, Si, state_i.data(), state_f.data(), cache.data(),
-                                       len, warm_rounds, buf, shared != nullptr ? &view : nullptr);
+            WarmOutcome w = warm_solve(d, P, x0, Si, state_i, state_f, cache, len, warm_rounds,
+                                       buf, shared != nullptr ? &view : nullptr);
             if (w.code == CODE_OPTIMAL) {
                 oi[0] = w.code, oi[1] = w.rounds, oi[2] = 1;
                 of[0] = w.nuE, of[1] = w.kkt, of[2] = w.J, of[3] = w.violation;
@@ -211,7 +219,7 @@ void solve_batch(D d, const Problem& P, long N, const double* X0, const double* 
         oi[0] = o.code, oi[1] = o.iters, oi[2] = o.polished ? 1 : 0;
         of[0] = out.nuE, of[1] = o.kkt, of[2] = o.J, of[3] = o.violation;
         if (o.code == CODE_OPTIMAL && warm_rounds > 0) {
-            record_active_set(P, out, state_i.data(), state_f.data());
+            record_active_set(P, out, state_i, state_f);
             valid = true;
         }
     }

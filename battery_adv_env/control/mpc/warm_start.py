@@ -36,7 +36,7 @@ WARM_ROUNDS = 12
 _F64 = np.dtype(np.float64)
 
 #: Version of `WarmStart`'s array layout; a controller unpickled with another rebuilds it.
-WARM_LAYOUT = 6
+WARM_LAYOUT = 7
 
 
 def multipliers_of(lam, zul, zuu, zxl, zxu, nuE, g) -> dict[str, Any]:

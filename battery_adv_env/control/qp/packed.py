@@ -11,8 +11,9 @@ Layouts (row-major, shapes as in `battery_adv_env.control.qp.solve.solve_mpc`):
 ``idata = [T, n, m, p, nc, kind (nc), idx (nc), fixed (T m)]``, ``fdata = [E,
 gain, limit, A, B, C, Q2, R2, ulo, uhi, xlo, xhi, sgn (nc), h (nc), esg]``;
 state ``state_i = [ucode (T m), xact (nc)]``, ``state_f = [gsign (T m), energy
-row binds, tol_p, tol_d]`` and the cache ``[K, K keys, K factor slots, the Schur
-rounds' base factorisation and responses (`schur_size`), ufix, zx, zu]``: the
+row binds, tol_p, tol_d, recorded from a cold solve]`` and the cache ``[K, K keys,
+K factor slots, the Schur rounds' base factorisation and responses
+(`schur_size`), ufix, zx, zu]``: the
 factorisations of the last `slot_count` active sets without active state rows,
 each keyed by which inputs are fixed, the energy row's signs and
 whether it binds (a controller re-planning on nearby problems moves between a
@@ -43,10 +44,14 @@ SLOTS = 4
 _MAX_FLOATS = 2**18
 
 
+def _factor_size(T: int, n: int, m: int) -> int:
+    """Floats of a Riccati factor ``(P, Huu, Lc, Kg, Acl)`` (``csrc/riccati.hpp``)."""
+    return (T + 1) * n * n + 2 * T * m * m + T * m * n + T * n * n
+
+
 def _slot_size(T: int, n: int, m: int) -> int:
-    """Floats of one slot: the factor ``(P, Huu, Lc, Kg, Acl, pv, kv)``, then ``U, X, L``."""
-    return ((T + 1) * n * n + 2 * T * m * m + T * m * n + T * n * n + (T + 1) * n + T * m
-            + T * m + 2 * (T + 1) * n)  # fmt: skip
+    """Floats of one slot: the factor, then the energy row's responses ``U, X, L``."""
+    return _factor_size(T, n, m) + T * m + 2 * (T + 1) * n
 
 
 def slot_count(T: int, n: int, m: int) -> int:
@@ -116,8 +121,7 @@ def schur_size(T: int, n: int, m: int) -> int:
     k, s = T * m, (T + 1) * n
     if k > SCHUR_MAX_INPUTS:
         return 0
-    factor = (T + 1) * n * n + 2 * T * m * m + T * m * n + T * n * n + (T + 1) * n + T * m
-    return 2 + factor + k + k * k + k * s + 2 * k + s
+    return 2 + _factor_size(T, n, m) + k + k * k + k * s + 2 * k + s
 
 
 def new_state(T: int, n: int, m: int, nc: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -125,7 +129,7 @@ def new_state(T: int, n: int, m: int, nc: int) -> tuple[np.ndarray, np.ndarray, 
     slots = cache_size(T, n, m)
     cache = np.zeros(slots + schur_size(T, n, m) + 2 * T * m + (T + 1) * n)
     cache[0] = slot_count(T, n, m)
-    return np.zeros(T * m + nc, dtype=np.int64), np.zeros(T * m + 3), cache
+    return np.zeros(T * m + nc, dtype=np.int64), np.zeros(T * m + 4), cache
 
 
 def result_views(buf: np.ndarray, T: int, n: int, m: int) -> tuple[np.ndarray, ...]:
