@@ -84,25 +84,44 @@ inline void joseph(D d, const Model& M, const double* wx, const double* wu, long
     const double* K = F.Kg + t * m * n;
     const double* Ac = F.Acl + t * n * n;
     double* Pt = F.P + t * n * n;
+    // every product runs its innermost loop along a row (contiguous, vectorisable), and each
+    // entry still sums its terms in the order k = 0, 1, ...
+    for (int i = 0; i < n; ++i) {
+        double* row = PAc + i * n;
+        for (int j = 0; j < n; ++j) row[j] = 0.0;
+        for (int k = 0; k < n; ++k) {
+            const double a = Pn[i * n + k];
+            const double* src = Ac + k * n;
+            for (int j = 0; j < n; ++j) row[j] += a * src[j];
+        }
+    }
+    for (int i = 0; i < m; ++i) {
+        double* row = HK + i * n;
+        const double w = wu[t * m + i];
+        for (int j = 0; j < n; ++j) row[j] = w * K[i * n + j];
+        for (int k = 0; k < m; ++k) {
+            const double a = M.R2[i * m + k];
+            const double* src = K + k * n;
+            for (int j = 0; j < n; ++j) row[j] += a * src[j];
+        }
+    }
     for (int i = 0; i < n; ++i)
-        for (int j = 0; j < n; ++j) {
-            double acc = 0.0;
-            for (int k = 0; k < n; ++k) acc += Pn[i * n + k] * Ac[k * n + j];
-            PAc[i * n + j] = acc;
+        for (int j = i; j < n; ++j) Pt[i * n + j] = M.Q2[i * n + j];
+    for (int k = 0; k < m; ++k)
+        for (int i = 0; i < n; ++i) {
+            const double a = K[k * n + i];
+            const double* src = HK + k * n;
+            double* row = Pt + i * n;
+            for (int j = i; j < n; ++j) row[j] += a * src[j];
         }
-    for (int i = 0; i < m; ++i)
-        for (int j = 0; j < n; ++j) {
-            double acc = wu[t * m + i] * K[i * n + j];
-            for (int k = 0; k < m; ++k) acc += M.R2[i * m + k] * K[k * n + j];
-            HK[i * n + j] = acc;
+    for (int k = 0; k < n; ++k)
+        for (int i = 0; i < n; ++i) {
+            const double a = Ac[k * n + i];
+            const double* src = PAc + k * n;
+            double* row = Pt + i * n;
+            for (int j = i; j < n; ++j) row[j] += a * src[j];
         }
-    for (int i = 0; i < n; ++i)
-        for (int j = i; j < n; ++j) {
-            double acc = M.Q2[i * n + j];
-            for (int k = 0; k < m; ++k) acc += K[k * n + i] * HK[k * n + j];
-            for (int k = 0; k < n; ++k) acc += Ac[k * n + i] * PAc[k * n + j];
-            Pt[i * n + j] = (i == j) ? acc + wx[t * n + i] : acc;
-        }
+    for (int i = 0; i < n; ++i) Pt[i * n + i] += wx[t * n + i];
     for (int i = 0; i < n; ++i)
         for (int j = 0; j < i; ++j) Pt[i * n + j] = Pt[j * n + i];
 }
@@ -120,7 +139,6 @@ bool riccati_factor(D d, long T, const Model& M, const double* wx, const double*
     double* PAc = scratch(n * n);
     double* HK = scratch(m * n);
     double* L = scratch(m * m);
-    double* col = scratch(m);
     for (int i = 0; i < n; ++i) {
         for (int j = 0; j < n; ++j) F.P[(T * n + i) * n + j] = M.Q2[i * n + j];
         F.P[(T * n + i) * n + i] += wx[T * n + i];
@@ -128,42 +146,66 @@ bool riccati_factor(D d, long T, const Model& M, const double* wx, const double*
     for (long t = T - 1; t >= 0; --t) {
         const double* Pn = F.P + (t + 1) * n * n;
         const std::uint8_t* fx = fixed + t * m;
-        for (int i = 0; i < n; ++i)
-            for (int j = 0; j < m; ++j) {
-                double acc = 0.0;
-                for (int k = 0; k < n; ++k) acc += Pn[i * n + k] * M.B[k * m + j];
-                PB[i * m + j] = acc;
+        for (int i = 0; i < n; ++i) {  // PB = P_{t+1} B
+            double* row = PB + i * m;
+            for (int j = 0; j < m; ++j) row[j] = 0.0;
+            for (int k = 0; k < n; ++k) {
+                const double a = Pn[i * n + k];
+                const double* src = M.B + k * m;
+                for (int j = 0; j < m; ++j) row[j] += a * src[j];
             }
-        double* H = F.Huu + t * m * m;
+        }
+        double* H = F.Huu + t * m * m;  // H = R2 + diag wu + B' PB
         for (int i = 0; i < m; ++i)
-            for (int j = 0; j < m; ++j) {
-                double acc = M.R2[i * m + j] + (i == j ? wu[t * m + i] : 0.0);
-                for (int k = 0; k < n; ++k) acc += M.B[k * m + i] * PB[k * m + j];
-                H[i * m + j] = acc;
-                L[i * m + j] = (fx[i] || fx[j]) ? (i == j ? 1.0 : 0.0) : acc;
+            for (int j = 0; j < m; ++j) H[i * m + j] = M.R2[i * m + j] + (i == j ? wu[t * m + i] : 0.0);
+        for (int k = 0; k < n; ++k)
+            for (int i = 0; i < m; ++i) {
+                const double a = M.B[k * m + i];
+                const double* src = PB + k * m;
+                double* row = H + i * m;
+                for (int j = 0; j < m; ++j) row[j] += a * src[j];
             }
         for (int i = 0; i < m; ++i)
-            for (int j = 0; j < n; ++j) {
-                double acc = 0.0;
-                for (int k = 0; k < n; ++k) acc += PB[k * m + i] * M.A[k * n + j];
-                G[i * n + j] = acc;
+            for (int j = 0; j < m; ++j)
+                L[i * m + j] = (fx[i] || fx[j]) ? (i == j ? 1.0 : 0.0) : H[i * m + j];
+        for (int i = 0; i < m; ++i)  // G = PB' A
+            for (int j = 0; j < n; ++j) G[i * n + j] = 0.0;
+        for (int k = 0; k < n; ++k)
+            for (int i = 0; i < m; ++i) {
+                const double a = PB[k * m + i];
+                const double* src = M.A + k * n;
+                double* row = G + i * n;
+                for (int j = 0; j < n; ++j) row[j] += a * src[j];
             }
         if (!ldl(L, m, m)) return false;
         double* Lt = F.Lc + t * m * m;
         for (int k = 0; k < m * m; ++k) Lt[k] = L[k];
+        // K = -(L D L')^{-1} G on the free entries (0 on the fixed ones), all columns at once
         double* K = F.Kg + t * m * n;
-        for (int j = 0; j < n; ++j) {
-            for (int i = 0; i < m; ++i) col[i] = fx[i] ? 0.0 : -G[i * n + j];
-            ldl_solve(L, col, m, m);
-            for (int i = 0; i < m; ++i) K[i * n + j] = col[i];
-        }
-        double* Ac = F.Acl + t * n * n;
-        for (int i = 0; i < n; ++i)
-            for (int j = 0; j < n; ++j) {
-                double acc = M.A[i * n + j];
-                for (int k = 0; k < m; ++k) acc += M.B[i * m + k] * K[k * n + j];
-                Ac[i * n + j] = acc;
+        for (int i = 0; i < m; ++i)
+            for (int j = 0; j < n; ++j) K[i * n + j] = fx[i] ? 0.0 : -G[i * n + j];
+        for (int i = 0; i < m; ++i)
+            for (int k = 0; k < i; ++k) {
+                const double a = L[i * m + k];
+                for (int j = 0; j < n; ++j) K[i * n + j] -= a * K[k * n + j];
             }
+        for (int i = 0; i < m; ++i)
+            for (int j = 0; j < n; ++j) K[i * n + j] *= L[i * m + i];
+        for (int i = m - 1; i >= 0; --i)
+            for (int k = i + 1; k < m; ++k) {
+                const double a = L[k * m + i];
+                for (int j = 0; j < n; ++j) K[i * n + j] -= a * K[k * n + j];
+            }
+        double* Ac = F.Acl + t * n * n;  // Acl = A + B K
+        for (int i = 0; i < n; ++i) {
+            double* row = Ac + i * n;
+            for (int j = 0; j < n; ++j) row[j] = M.A[i * n + j];
+            for (int k = 0; k < m; ++k) {
+                const double a = M.B[i * m + k];
+                const double* src = K + k * n;
+                for (int j = 0; j < n; ++j) row[j] += a * src[j];
+            }
+        }
         if (t >= 1) joseph(d, M, wx, wu, t, F, PAc, HK);
     }
     return true;
