@@ -15,6 +15,13 @@ Both ids register `BatteryStorageVectorEnv` as their ``vector_entry_point``:
 ``gymnasium.make_vec(id, num_envs=N)`` steps the N batteries as arrays (pass
 ``vectorization_mode="sync"`` for a ``SyncVectorEnv`` of N single envs, which
 gives the same numbers).
+
+The RL standard (`battery_adv_env.wrappers.RLReady`: actions in ``[-1, 1]``, a
+flat bounded observation, O(1) returns) has ids of its own,
+``BatteryAdv/BatteryStorage-RL-v0`` and ``BatteryAdv/BatteryStorageARIMA-RL-v0``:
+``gymnasium.make`` builds the env under the standard (so any outer wrapper, SB3's
+``Monitor`` included, sees the scaled rewards), and ``gymnasium.make_vec`` keeps
+the native vector env under `battery_adv_env.wrappers.RLReadyVector`.
 """
 
 from __future__ import annotations
@@ -50,6 +57,7 @@ __all__ = [
     "ADVERSARY_TARGETS",
     "ENV_IDS",
     "MODES",
+    "RL_ENV_IDS",
     "RL_READY_CONSTANTS",
     "AdversaryEnv",
     "BatteryStorageEnv",
@@ -88,7 +96,17 @@ _SPECS: dict[str, dict[str, Any]] = {
     },
 }
 
+#: The RL standard's ids: each base id under `RLReady` (its constants), native when vectorised.
+RL_ENV_IDS: dict[str, str] = {
+    "BatteryAdv/BatteryStorage-RL-v0": "BatteryAdv/BatteryStorage-v0",
+    "BatteryAdv/BatteryStorageARIMA-RL-v0": "BatteryAdv/BatteryStorageARIMA-v0",
+}
+
 ENV_IDS: tuple[str, ...] = tuple(_SPECS)
+
+# the standard lives above the envs (battery_adv_env.wrappers): gymnasium imports it on make
+_RL_ENTRY_POINT = "battery_adv_env.wrappers.rl_ready:make_rl_ready_env"
+_RL_VECTOR_ENTRY_POINT = "battery_adv_env.wrappers.rl_ready:make_rl_ready_vector_env"
 
 
 def register_envs() -> None:
@@ -117,6 +135,14 @@ def register_envs() -> None:
                 entry_point=_ENTRY_POINT,
                 vector_entry_point=_VECTOR_ENTRY_POINT,
                 kwargs=dict(kwargs),
+            )
+    for env_id, base in RL_ENV_IDS.items():
+        if env_id not in gym.registry:
+            gym.register(
+                id=env_id,
+                entry_point=_RL_ENTRY_POINT,
+                vector_entry_point=_RL_VECTOR_ENTRY_POINT,
+                kwargs={"standard": base, **_SPECS[base]},
             )
 
     register_adversary_envs()

@@ -40,7 +40,7 @@ from battery_adv_env.envs.rl_standard import (
     RLReadyConstants,
 )
 
-__all__ = ["RLReady"]
+__all__ = ["RLReady", "RLReadyVector", "make_rl_ready_env", "make_rl_ready_vector_env"]
 
 
 def _constants(env: gym.Env, overrides: Mapping[str, float | None]) -> RLReadyConstants:
@@ -204,6 +204,17 @@ class RLReady(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return self
 
     @property
+    def spec(self) -> Any:
+        """The spec ``gymnasium.make`` gave this env (an RL id's), else the wrapped env's."""
+        own = self.__dict__.get("_own_spec")
+        return own if own is not None else super().spec
+
+    @spec.setter
+    def spec(self, value: Any) -> None:
+        # ``gymnasium.make`` sets ``env.unwrapped.spec``, and the standard is its own ``unwrapped``
+        self.__dict__["_own_spec"] = value
+
+    @property
     def battery(self) -> BatteryStorageEnv:
         """The wrapped `BatteryStorageEnv` (``self.env.unwrapped``)."""
         return cast(BatteryStorageEnv, self.env.unwrapped)
@@ -258,3 +269,141 @@ class RLReady(gym.Wrapper, gym.utils.RecordConstructorArgs):
         info["obs_clipped"] = n_clipped
         info["action_clipped"] = bool(clipped or info.get("action_clipped", False))
         return flat, self.reward_scale * float(reward), terminated, truncated, info
+
+
+def make_rl_ready_env(standard: str, **kwargs: Any) -> RLReady:
+    """The RL ids' entry point: a `BatteryStorageEnv` under `RLReady` (``standard``'s constants).
+
+    ``gymnasium.make("BatteryAdv/BatteryStorage-RL-v0")`` calls it with the base
+    id's keyword arguments (and the caller's overrides), so every outer wrapper
+    (SB3's ``Monitor``, ``RecordEpisodeStatistics``) sees the standard's O(1) rewards.
+
+    Args:
+        standard: the base id whose `RLReadyConstants` apply (``"BatteryAdv/BatteryStorage-v0"``).
+        **kwargs: `BatteryStorageEnv`'s keyword arguments.
+
+    Raises:
+        ValueError: if ``standard`` has no constants.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> import battery_adv_env.envs
+        >>> env = gym.make("BatteryAdv/BatteryStorageARIMA-RL-v0")
+        >>> env.observation_space.shape, env.unwrapped.reward_scale
+        ((52,), 0.005)
+    """
+    constants = _standard(standard)
+    return RLReady(BatteryStorageEnv(**kwargs), **vars(constants))
+
+
+def make_rl_ready_vector_env(num_envs: int, standard: str, **kwargs: Any) -> RLReadyVector:
+    """The vector entry point of the RL ids: `BatteryStorageVectorEnv` under `RLReadyVector`.
+
+    ``gymnasium.make_vec("BatteryAdv/BatteryStorage-RL-v0", num_envs=N)`` calls it:
+    the N batteries step as arrays, with the standard applied to the batch.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> import battery_adv_env.envs
+        >>> envs = gym.make_vec("BatteryAdv/BatteryStorageARIMA-RL-v0", num_envs=4)
+        >>> type(envs).__name__, envs.observation_space.shape, envs.action_space.shape
+        ('RLReadyVector', (4, 52), (4, 1))
+    """
+    from battery_adv_env.envs.vector import BatteryStorageVectorEnv
+
+    constants = _standard(standard)
+    return RLReadyVector(BatteryStorageVectorEnv(num_envs, **kwargs), **vars(constants))
+
+
+def _standard(standard: str) -> RLReadyConstants:
+    known = RL_READY_CONSTANTS.get(standard)
+    if known is None:
+        ids = ", ".join(repr(i) for i in RL_READY_CONSTANTS)
+        raise ValueError(f"`standard` must be one of {ids}, got {standard!r}")
+    return known
+
+
+class RLReadyVector(gym.vector.VectorWrapper):
+    """`RLReady` on a `BatteryStorageVectorEnv`: the same standard, applied to the batch.
+
+    Env ``i`` of ``RLReadyVector(BatteryStorageVectorEnv(N, **kw), **constants)``
+    gives what ``RLReady(BatteryStorageEnv(**kw), **constants)`` gives in a
+    ``SyncVectorEnv`` of N such envs (the tests hold them equal over autoresets):
+    float32 actions in ``[-1, 1]^m`` mapped to the power box, one flat float32
+    observation per env, rewards times ``reward_scale``, and the infos
+    ``obs_clipped`` / ``action_clipped``.
+
+    Args:
+        env: a `BatteryStorageVectorEnv` with finite power limits.
+        loc, unit, bound, reward_scale: the standard's constants (`RLReadyConstants`).
+
+    Raises:
+        TypeError: if ``env`` is not a `BatteryStorageVectorEnv`.
+        ValueError: on a bad constant or infinite power limits.
+    """
+
+    def __init__(
+        self, env: gym.vector.VectorEnv, *, loc: float, unit: float, bound: float,
+        reward_scale: float,
+    ) -> None:  # fmt: skip
+        from battery_adv_env.envs.vector import BatteryStorageVectorEnv
+
+        if not isinstance(env, BatteryStorageVectorEnv):
+            raise TypeError(f"`env` must be a BatteryStorageVectorEnv, got {type(env).__name__}")
+        constants = RLReadyConstants(loc, unit, bound, reward_scale)
+        super().__init__(env)
+        u_min = np.asarray(env.u_min, dtype=np.float64).reshape(-1)
+        u_max = np.asarray(env.u_max, dtype=np.float64).reshape(-1)
+        if not (np.all(np.isfinite(u_min)) and np.all(np.isfinite(u_max))):
+            raise ValueError(
+                "`env` must have finite power limits u_min and u_max, "
+                f"got {u_min.tolist()} and {u_max.tolist()}"
+            )
+        self.constants = constants
+        self.u_min, self.u_max = u_min, u_max
+        self.reward_scale = constants.reward_scale
+        self.scaling = ObservationScaling(
+            env.single_observation_space, loc=loc, unit=unit, bound=bound
+        )
+        from gymnasium.vector.utils import batch_space
+
+        self.single_observation_space = self.scaling.observation_space()
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=u_min.shape, dtype=np.float32)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+
+    def _flat(self, obs: Mapping[str, Any], infos: dict[str, Any]) -> np.ndarray:
+        """The batch's flat float32 observations; ``infos["obs_clipped"]`` per env."""
+        N = self.num_envs
+        flat = np.concatenate(
+            [np.asarray(obs[k], dtype=np.float64).reshape(N, -1) for k in self.scaling.order],
+            axis=1,
+        )
+        raw = (flat - self.scaling.shift) / self.scaling.div
+        out = np.clip(raw, self.scaling.low, self.scaling.high)
+        infos["obs_clipped"] = np.count_nonzero(out != raw, axis=1)
+        infos["_obs_clipped"] = np.ones(N, dtype=np.bool_)
+        return out.astype(np.float32)
+
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset the envs; ``info["obs_clipped"]`` counts each env's clipped observation entries."""
+        obs, infos = self.env.reset(seed=seed, options=options)  # type: ignore[arg-type]  # seed lists: BatteryStorageVectorEnv takes them
+        return self._flat(obs, infos), infos
+
+    def step(
+        self, actions: Any
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Step with the mapped powers; scale the rewards, flatten the observations."""
+        N, m = self.num_envs, self.u_min.shape[0]
+        a = np.asarray(actions, dtype=np.float64).reshape(N, m)
+        clipped = np.clip(a, -1.0, 1.0)
+        u = self.u_min + 0.5 * (clipped + 1.0) * (self.u_max - self.u_min)
+        obs, rewards, terminations, truncations, infos = self.env.step(u)
+        theirs = infos.get("action_clipped")
+        if theirs is not None:  # the envs stepped (not reset) this step, as their info masks
+            stepped = infos["_action_clipped"]
+            mine = (clipped != a).any(axis=1) & stepped
+            infos["action_clipped"] = np.asarray(theirs, dtype=np.bool_) | mine
+        return self._flat(obs, infos), self.reward_scale * rewards, terminations, truncations, infos
