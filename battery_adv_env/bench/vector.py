@@ -99,7 +99,7 @@ def bench_vector_env(repeats: int = 5) -> list[dict[str, Any]]:
 
 
 def bench_vector_mpc(repeats: int = 5) -> list[dict[str, Any]]:
-    """MPC re-planning every step (H = 50) at N = 64: ``act_batch`` against per-env ``act``.
+    """MPC re-planning every step (H = 50 and 120) at N = 64: ``act_batch`` against per-env ``act``.
 
     Native: `battery_adv_env.envs.BatteryStorageVectorEnv` driven by one ``MPCController.act_batch``
     call per vector step (N plans in one compiled call). Reference:
@@ -110,14 +110,22 @@ def bench_vector_mpc(repeats: int = 5) -> list[dict[str, Any]]:
         repeats: timed blocks per measurement.
 
     Returns:
-        One row: ms per vector step, env-steps/s and the goal (30k env-steps/s).
+        A row per horizon: ms per vector step, env-steps/s and the goal (30k
+        env-steps/s); ``ratio`` is the speed-up over the reference (issue 29's
+        goal at H = 120: 5x).
 
     Example:
         >>> row = bench_vector_mpc(repeats=1)[0]
         >>> row["goal_env_steps_per_s"], row["reference_env_steps_per_s"] > 0.0
         (30000, True)
     """
-    H, steps = 50, 24
+    rows = []
+    for H in (50, 120):
+        rows += _vector_mpc_row(H, repeats)
+    return rows
+
+
+def _vector_mpc_row(H: int, repeats: int, steps: int = 24) -> list[dict[str, Any]]:
     ctrl = MPCController(
         InputDrivenSystem.paper(), H, constraints=MPCConstraints(u_min=10.0, u_max=30.0)
     )

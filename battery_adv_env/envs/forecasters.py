@@ -20,7 +20,6 @@ from collections import OrderedDict
 from typing import Any, ClassVar
 
 import numpy as np
-import scipy.signal
 
 from battery_adv_env._validation import (
     as_finite_array,
@@ -38,6 +37,17 @@ __all__ = [
     "checked_forecast",
     "make_forecaster",
 ]
+
+
+def _lfilter(*args: Any, **kwargs: Any) -> Any:
+    """``scipy.signal.lfilter``, imported on first use.
+
+    scipy.signal takes 0.4 s to import, and every worker of a ``SubprocVecEnv``
+    imports this module.
+    """
+    import scipy.signal
+
+    return scipy.signal.lfilter(*args, **kwargs)
 
 
 def _window(true_window: Any) -> np.ndarray:
@@ -272,7 +282,7 @@ class DayAheadForecast(Forecaster):
             return eta
         x = np.moveaxis(eta, axis, 0) * (self.sigma * math.sqrt(1.0 - self.phi**2))
         x[0] = np.moveaxis(eta, axis, 0)[0] * self.sigma
-        e = scipy.signal.lfilter([1.0], [1.0, -self.phi], x, axis=0)
+        e = _lfilter([1.0], [1.0, -self.phi], x, axis=0)
         return np.moveaxis(e, 0, axis)
 
     def sample(self, series: Any, rng: np.random.Generator, axis: int = 0) -> np.ndarray:
@@ -300,9 +310,7 @@ class DayAheadForecast(Forecaster):
             need = length - path.shape[0]
             if need > 0:
                 x = rng.standard_normal((need, p)) * (self.sigma * math.sqrt(1.0 - self.phi**2))
-                tail, _ = scipy.signal.lfilter(
-                    [1.0], [1.0, -self.phi], x, axis=0, zi=self.phi * path[-1:]
-                )
+                tail, _ = _lfilter([1.0], [1.0, -self.phi], x, axis=0, zi=self.phi * path[-1:])
                 path = np.vstack([path, tail])
         self._paths[key] = (rng, path)
         self._paths.move_to_end(key)
