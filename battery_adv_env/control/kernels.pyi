@@ -81,8 +81,7 @@ def solve_batch(
     general: bool,
 ) -> None: ...
 def warm_solve_batch(
-    fdata: np.ndarray,
-    idata: np.ndarray,
+    handle: _WarmHandle,
     X0: np.ndarray,
     S: np.ndarray,
     ucodes: np.ndarray,

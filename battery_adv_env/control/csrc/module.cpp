@@ -266,27 +266,32 @@ PyObject* py_solve_batch(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
 }
 
 PyObject* py_warm_solve_batch(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
-    if (!arg_count(nargs, 9, "warm_solve_batch")) return nullptr;
-    Buf fb, ib, X0b, Sb, cb, Ub, okb;
-    Problem P;
-    if (!problem_arg(args, fb, ib, P)) return nullptr;
+    if (!arg_count(nargs, 8, "warm_solve_batch")) return nullptr;
+    WarmHandle* h = warm_handle(args[0]);
+    if (h == nullptr) return nullptr;
+    Problem P = h->P;
     const long T = P.T, n = P.n, m = P.m;
+    SchurCache sc = schur_of(*h);
+    bool prepared = sc.usable() && sc.head[0] != 0.0;
+    for (long k = 0; prepared && k < T * m; ++k) prepared = P.fixed[k] != 0 || sc.have[k] != 0.0;
     P.nc = 0;  // the box enters through the codes; rows and budget are not read
     P.E = INF;
-    if (!X0b.get(args[2], "X0", Item::F64, false)) return nullptr;
+    Buf X0b, Sb, cb, Ub, okb;
+    if (!X0b.get(args[1], "X0", Item::F64, false)) return nullptr;
     const long N = long(X0b.count() / n);
     double tol;
     long rounds;
-    if (X0b.count() != N * n || !Sb.get(args[3], "S", Item::F64, false, N * T * P.p) ||
-        !cb.get(args[4], "ucodes", Item::I64, true, N * T * m) || !as_double(args[5], "tol", tol) ||
-        !as_long(args[6], "rounds", rounds) || !Ub.get(args[7], "U", Item::F64, true, N * T * m) ||
-        !okb.get(args[8], "ok", Item::BOOL, true, N)) {
+    if (X0b.count() != N * n || !Sb.get(args[2], "S", Item::F64, false, N * T * P.p) ||
+        !cb.get(args[3], "ucodes", Item::I64, true, N * T * m) || !as_double(args[4], "tol", tol) ||
+        !as_long(args[5], "rounds", rounds) || !Ub.get(args[6], "U", Item::F64, true, N * T * m) ||
+        !okb.get(args[7], "ok", Item::BOOL, true, N)) {
         if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "`X0` must have shape (N, n)");
         return nullptr;
     }
     Py_BEGIN_ALLOW_THREADS
     dispatch(P, false, [&](auto d) {
-        warm_solve_batch(d, P, N, X0b.f64(), Sb.f64(), cb.i64(), tol, rounds, Ub.f64(), okb.u8());
+        warm_solve_batch(d, P, N, X0b.f64(), Sb.f64(), cb.i64(), tol, rounds, Ub.f64(), okb.u8(),
+                         prepared ? &sc : nullptr);
         return 0;
     });
     Py_END_ALLOW_THREADS
@@ -312,8 +317,8 @@ PyMethodDef methods[] = {
     BAE_FN(solve_batch, "solve_batch(handle, X0, S, out_i, out_f, bufs, opts, warm_rounds, start, "
                         "general); each problem warm-started from the last (the first from the "
                         "handle's active set if start); releases the GIL"),
-    BAE_FN(warm_solve_batch, "warm_solve_batch(fdata, idata, X0, S, ucodes, tol, rounds, U, ok); "
-                             "releases the GIL"),
+    BAE_FN(warm_solve_batch, "warm_solve_batch(handle, X0, S, ucodes, tol, rounds, U, ok); box-only "
+                             "problems from the guesses ucodes; releases the GIL"),
     BAE_SENSITIVITY_METHODS
     {nullptr, nullptr, 0, nullptr},
 };

@@ -232,7 +232,8 @@ void solve_batch(D d, const Problem& P, long N, const double* X0, const double* 
 // ``tol``) decides: ``ok[k]`` and ``U[k]`` are set.
 template <class D>
 void warm_solve_batch(D d, const Problem& P, long N, const double* X0, const double* S,
-                      i64* ucodes, double tol, long rounds, double* U, std::uint8_t* ok) {
+                      i64* ucodes, double tol, long rounds, double* U, std::uint8_t* ok,
+                      const SchurCache* shared) {
     const long T = P.T, n = P.n, m = P.m, p = P.p;
     const Model M{P.A, P.B, P.C, P.Q2, P.R2};
     const Limits L{P.ulo, P.uhi, P.xlo, P.xhi, INF};
@@ -240,8 +241,14 @@ void warm_solve_batch(D d, const Problem& P, long N, const double* X0, const dou
     ArenaScope scope;
     double* gsign = zeros(T * m);
     std::uint8_t* epi = bytes(T * m);
+    std::uint8_t* perm = bytes(T * m);
+    for (long k = 0; k < T * m; ++k) perm[k] = P.fixed[k] != 0;
     double* c = scratch(T * n);
     double* x = scratch((T + 1) * n);
+    // with the controller's prepared responses, a round with few inputs at a bound solves on
+    // the base factorisation (the Schur rounds) instead of factoring its active set
+    SchurCache view;
+    if (shared != nullptr) view = thread_view(*shared, zeros(thread_part(T, n, m)));
     for (long k = 0; k < N; ++k) {
         ArenaScope each;
         for (long t = 0; t < T; ++t)
@@ -252,10 +259,16 @@ void warm_solve_batch(D d, const Problem& P, long N, const double* X0, const dou
             }
         ActiveSet as{ucodes + k * T * m, gsign, false};
         const RoundSettings st{0.0, 0.0, rounds + 1, INF};
-        PolishWork unused{};
+        PolishWork w{};
+        SchurCall call;
+        SchurUse schur;
+        if (shared != nullptr) {
+            w = polish_scratch(T, n, m);
+            schur = {&view, &call, perm, true};
+        }
         Point out{};
         RoundResult rr = active_set_rounds(d, T, M, c, X0 + k * n, L, R, epi, as, nullptr, st,
-                                           Slots{}, unused, out);
+                                           Slots{}, w, out, schur);
         ok[k] = 0;
         if (rr.ok) {
             Point chk = out;

@@ -69,9 +69,9 @@ def _replan(ctrl: Any, X0: np.ndarray, S: np.ndarray) -> np.ndarray:
         ok = np.zeros(N, dtype=bool)
         # one thread: ~11 us a problem, less than handing half the batch to another thread
         # costs on a busy machine (measured: 1.66 ms serial vs 1.95 ms split, N = 64, H = 50)
-        kernels.warm_solve_batch(
-            ctrl._fdata, ctrl._idata, X0, S, codes, qp.KKT_OPTIMAL, BATCH_WARM_ROUNDS, U, ok
-        )
+        handle = ctrl._warm.handle
+        kernels.warm_prepare(handle)  # once per controller: the Schur rounds' shared responses
+        kernels.warm_solve_batch(handle, X0, S, codes, qp.KKT_OPTIMAL, BATCH_WARM_ROUNDS, U, ok)
         todo = np.flatnonzero(~ok)
     if todo.size:
         arrays, plans = solve_batch(ctrl, X0[todo], S[todo])
