@@ -23,6 +23,7 @@ It is a local generator; NumPy's global random state is never touched.
 
 from __future__ import annotations
 
+import threading
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -72,6 +73,24 @@ def _check_seed(seed: Any) -> int:
     return int(seed)
 
 
+_LOCAL = threading.local()
+
+
+def _legacy_rng(seed: int) -> np.random.RandomState:
+    """``numpy.random.RandomState(seed)``, as a reseeded generator of this thread.
+
+    Constructing a ``RandomState`` takes about 70 us, reseeding one 2 us, and
+    ``RandomState.seed(s)`` leaves exactly the state ``RandomState(s)`` starts
+    in (the legacy seeding, the Gaussian cache cleared), so the series are the
+    same numbers; one generator per thread keeps threads apart.
+    """
+    rng = getattr(_LOCAL, "rng", None)
+    if rng is None:
+        rng = _LOCAL.rng = np.random.RandomState()
+    rng.seed(seed)
+    return rng
+
+
 def _draw_params(rng: np.random.RandomState) -> ArimaParams:
     """Draw ``mu, alpha, beta, sigma`` from ``rng``, one ``rand()`` each, in that order."""
     mu = float(rng.rand())
@@ -99,7 +118,7 @@ def arima_params(seed: int) -> ArimaParams:
         >>> 0 <= p.mu < 1 and 0 <= p.alpha < 1 and 0 <= p.beta < 1 and 0 <= p.sigma < 0.1
         True
     """
-    return _draw_params(np.random.RandomState(_check_seed(seed)))
+    return _draw_params(_legacy_rng(_check_seed(seed)))
 
 
 def arima_series(horizon: int, seed: int) -> np.ndarray:
@@ -126,7 +145,7 @@ def arima_series(horizon: int, seed: int) -> np.ndarray:
         True
     """
     horizon = check_positive_int(horizon, "horizon")
-    rng = np.random.RandomState(_check_seed(seed))
+    rng = _legacy_rng(_check_seed(seed))
     mu, alpha, beta, sigma = _draw_params(rng)
     w = (sigma * rng.randn(horizon)).tolist()
     s = [1.0] * horizon

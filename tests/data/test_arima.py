@@ -125,3 +125,23 @@ def test_bad_seed(seed, exc, match):
 
 def test_numpy_integer_seed_accepted():
     assert np.array_equal(arima_series(np.int64(20), np.uint32(5)), arima_series(20, 5))
+
+
+def _fresh_generator_series(horizon, seed):
+    """The recursion on a freshly constructed RandomState (the published code's own way)."""
+    rng = np.random.RandomState(seed)
+    mu, alpha, beta = rng.rand(), rng.rand(), rng.rand()
+    sigma = 0.1 * rng.rand()
+    w = sigma * rng.randn(horizon)
+    s = [1.0] * horizon
+    for t in range(1, horizon):
+        s[t] = mu + alpha * s[t - 1] + w[t] + beta * w[t - 1]
+    return np.array(s)
+
+
+def test_the_reseeded_generator_gives_the_fresh_generators_numbers_in_any_call_order():
+    seeds = [0, 1, 7, 2**32 - 1, 123456789, 1, 0]
+    for horizon, seed in zip([50, 3, 120, 50, 1, 50, 77], seeds, strict=True):
+        got = arima_series(horizon, seed)
+        assert np.array_equal(got, _fresh_generator_series(horizon, seed)), seed
+        arima_params(seed + 1 if seed < 2**32 - 1 else 0)  # another seed in between changes nothing
