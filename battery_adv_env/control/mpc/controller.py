@@ -159,7 +159,7 @@ class MPCController(MPCFallbacks, Controller):
 
     # -- set-up -----------------------------------------------------------------------
     def _setup_fast(self) -> None:
-        (self._A, self._B, self._C, self._Q2, self._R2, self._fixed, self._ufixv, self._ulo,
+        (self._A, self._B, self._C, self._Q2, self._R2, self._fixed, self._ulo,
          self._uhi, self._xlo, self._xhi, self._E, self._esg, self._kind, self._idx, self._sgn,
          self._h) = kernel_data(self.system, self.bounds, self.horizon)  # fmt: skip
         self._trace = np.zeros((0, 6))

@@ -20,8 +20,8 @@ __all__ = ["KernelData", "kernel_data"]
 class KernelData(NamedTuple):
     """Private copies of the problem data (packed for the kernels by `MPCController`).
 
-    ``Q2 = 2 Q`` and ``R2 = 2 R``; ``ulo``/``uhi``/``fixed``/``ufixv``/``esg``
-    have shape ``(T, m)`` (``fixed``: ``u_lo == u_hi``, ``ufixv``: their value,
+    ``Q2 = 2 Q`` and ``R2 = 2 R``; ``ulo``/``uhi``/``fixed``/``esg``
+    have shape ``(T, m)`` (``fixed``: ``u_lo == u_hi``,
     ``esg``: the sign an entry has in ``||u||_1`` when the box decides it, else
     0); ``xlo``/``xhi`` have shape ``(T + 1, n)`` (row 0 unbounded); ``E`` is the
     budget (``inf`` without one). The inequality rows ``(kind, idx, sgn, h)``:
@@ -35,7 +35,6 @@ class KernelData(NamedTuple):
     Q2: np.ndarray
     R2: np.ndarray
     fixed: np.ndarray
-    ufixv: np.ndarray
     ulo: np.ndarray
     uhi: np.ndarray
     xlo: np.ndarray
@@ -81,8 +80,7 @@ def kernel_data(system: InputDrivenSystem, b: Bounds, T: int) -> KernelData:
     return KernelData(
         np.array(system.A, dtype=float), np.array(system.B, dtype=float),
         np.array(system.C, dtype=float), np.ascontiguousarray(2.0 * system.Q),
-        np.ascontiguousarray(2.0 * system.R), fixed, np.where(fixed, b.u_lo, 0.0),
-        np.array(b.u_lo), np.array(b.u_hi), np.vstack([np.full((1, n), -np.inf), b.x_lo]),
-        np.vstack([np.full((1, n), np.inf), b.x_hi]),
+        np.ascontiguousarray(2.0 * system.R), fixed, np.array(b.u_lo), np.array(b.u_hi),
+        np.vstack([np.full((1, n), -np.inf), b.x_lo]), np.vstack([np.full((1, n), np.inf), b.x_hi]),
         np.inf if b.energy is None else float(b.energy), esg, *_rows(b, T, n, m, fixed, esg),
     )  # fmt: skip

@@ -42,8 +42,10 @@ structures of arrays:
   the stages (`certificate`). A polished or
   warm-started point is kept only if it passes it, so it is a certified KKT point.
 
-Every solve allocates its workspaces once (no allocation per stage or
-iteration; a warm solve writes into its controller's arrays), so the kernels are
+Every solve takes its workspaces from its thread's scratch arena, which keeps
+its memory across calls (no allocation once a thread has planned a problem of
+that size; a warm solve writes into its controller's arrays); a factorisation
+is only read once made, so threads may share one and the kernels are
 re-entrant. Multiplier conventions are those of
 `battery_adv_env.control.reference`.
 """
