@@ -1,6 +1,7 @@
 """The kernels compiled with constant dimensions (n = m = 1) against the run-time ones."""
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -35,3 +36,19 @@ def test_constant_and_run_time_dimensions_give_the_same_solve(T, x0, seed, budge
     if const[0] == qp.CODE_OPTIMAL:
         np.testing.assert_allclose(const[2], run_time[2], rtol=0, atol=1e-9)
         np.testing.assert_allclose(const[14], run_time[14], rtol=1e-9, atol=1e-9)
+
+
+def test_a_packed_problem_with_a_row_out_of_range_is_refused_not_read():
+    """The kernels check the rows' entries before reading: a bad index is a ValueError."""
+    ctrl = MPCController(
+        InputDrivenSystem.paper(), 4, constraints=MPCConstraints(u_min=-1.0, u_max=1.0)
+    )
+    idata = ctrl._idata.copy()
+    nc = int(idata[4])
+    idata[5 + nc] = 10**6  # the first row's entry, far past the inputs
+    with pytest.raises(ValueError, match="`fdata` and `idata` do not hold one packed problem"):
+        qp.solve_mpc(ctrl._fdata, idata, np.zeros(1), np.ones((4, 1)))
+    idata = ctrl._idata.copy()
+    idata[5] = 7  # no such row kind
+    with pytest.raises(ValueError, match="do not hold one packed problem"):
+        qp.solve_mpc(ctrl._fdata, idata, np.zeros(1), np.ones((4, 1)))

@@ -187,6 +187,16 @@ inline bool unpack(const double* fd, long nf, const i64* id, long ni, Problem& P
     P.kind = id + 5;
     P.idx = id + 5 + nc;
     P.fixed = id + 5 + 2 * nc;
+    for (long j = 0; j < nc; ++j) {  // every row names an entry that exists (never read past)
+        const i64 k = P.kind[j], q = P.idx[j];
+        if (k == KIND_U || k == KIND_EPI) {
+            if (q < 0 || q >= T * m) return false;
+        } else if (k == KIND_X) {
+            if (q < n || q >= (T + 1) * n) return false;
+        } else {
+            return false;
+        }
+    }
     P.E = fd[0];
     P.gain = fd[1];
     P.limit = fd[2];
