@@ -130,17 +130,27 @@ class ObservationScaling:
             f"bound={self.params['bound']})"
         )
 
-    def flatten(self, observation: Mapping[str, Any]) -> np.ndarray:
-        """Return ``spaces.flatten(space, observation)`` as float64 (without its checks)."""
+    def flatten(self, observation: Mapping[str, Any], batch: int | None = None) -> np.ndarray:
+        """Return ``spaces.flatten(space, observation)`` as float64 (without its checks).
+
+        With ``batch = N`` the observation is a vector env's (a leading axis of N
+        envs on every entry) and the result has shape ``(N, d)``.
+        """
+        lead = (-1,) if batch is None else (batch, -1)
         return np.concatenate(
-            [np.asarray(observation[k], dtype=np.float64).reshape(-1) for k in self.order]
+            [np.asarray(observation[k], dtype=np.float64).reshape(lead) for k in self.order],
+            axis=-1,
         )
 
-    def scale(self, flat: Any) -> tuple[np.ndarray, int]:
-        """Return the float32 observation of a flattened one and how many entries were clipped."""
+    def scale(self, flat: Any) -> tuple[np.ndarray, Any]:
+        """Return the float32 observation of a flattened one and how many entries were clipped.
+
+        ``flat`` may carry leading axes (a batch); the count is then one per row.
+        """
         raw = (np.asarray(flat, dtype=np.float64) - self.shift) / self.div
         out = np.clip(raw, self.low, self.high)
-        return out.astype(np.float32), int(np.count_nonzero(out != raw))
+        clipped = np.count_nonzero(out != raw, axis=-1)
+        return out.astype(np.float32), int(clipped) if raw.ndim == 1 else clipped
 
     def __call__(self, flat: Any) -> np.ndarray:
         """Return the float32 observation of a flattened one (clipped to the bounds)."""

@@ -374,16 +374,10 @@ class RLReadyVector(gym.vector.VectorWrapper):
 
     def _flat(self, obs: Mapping[str, Any], infos: dict[str, Any]) -> np.ndarray:
         """The batch's flat float32 observations; ``infos["obs_clipped"]`` per env."""
-        N = self.num_envs
-        flat = np.concatenate(
-            [np.asarray(obs[k], dtype=np.float64).reshape(N, -1) for k in self.scaling.order],
-            axis=1,
-        )
-        raw = (flat - self.scaling.shift) / self.scaling.div
-        out = np.clip(raw, self.scaling.low, self.scaling.high)
-        infos["obs_clipped"] = np.count_nonzero(out != raw, axis=1)
-        infos["_obs_clipped"] = np.ones(N, dtype=np.bool_)
-        return out.astype(np.float32)
+        out, clipped = self.scaling.scale(self.scaling.flatten(obs, batch=self.num_envs))
+        infos["obs_clipped"] = clipped
+        infos["_obs_clipped"] = np.ones(self.num_envs, dtype=np.bool_)
+        return out
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None

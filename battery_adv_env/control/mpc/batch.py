@@ -253,18 +253,11 @@ def solve_batch(ctrl: Any, X0: np.ndarray, S: np.ndarray) -> tuple[dict[str, np.
     """
     N, T = S.shape[0], ctrl.horizon
     n, m = ctrl.system.n, ctrl.system.m
-    k, s = T * m, (T + 1) * n
     buf = np.zeros((N, qp.result_size(T, n, m)))
-    a = {
+    names = ("u", "g", "zul", "zuu", "x", "lam", "zxl", "zxu")
+    a = dict(zip(names, qp.result_views(buf, T, n, m), strict=True))
+    a |= {
         "buf": buf,
-        "u": buf[:, :k].reshape(N, T, m),
-        "g": buf[:, k : 2 * k].reshape(N, T, m),
-        "zul": buf[:, 2 * k : 3 * k].reshape(N, T, m),
-        "zuu": buf[:, 3 * k : 4 * k].reshape(N, T, m),
-        "x": buf[:, 4 * k : 4 * k + s].reshape(N, T + 1, n),
-        "lam": buf[:, 4 * k + s : 4 * k + 2 * s].reshape(N, T + 1, n),
-        "zxl": buf[:, 4 * k + 2 * s : 4 * k + 3 * s].reshape(N, T + 1, n),
-        "zxu": buf[:, 4 * k + 3 * s :].reshape(N, T + 1, n),
         "i": np.full((N, 3), qp.CODE_FAILED, dtype=np.int64),
         "f": np.zeros((N, 4)),
     }

@@ -100,7 +100,7 @@ class KernelMultipliers(Mapping):
         if self._made is None:
             T, n, m = self._dims
             _u, g, zul, zuu, _x, lam, zxl, zxu = qp.result_views(self._buf, T, n, m)
-            self._made = multipliers_of(lam, zul, zuu, zxl, zxu, self._energy, g)
+            self._made = multipliers_of(lam[1:], zul, zuu, zxl[1:], zxu[1:], self._energy, g)
         return self._made
 
     def __getitem__(self, key: str) -> Any:

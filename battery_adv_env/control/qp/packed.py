@@ -135,10 +135,20 @@ def new_state(T: int, n: int, m: int, nc: int) -> tuple[np.ndarray, np.ndarray, 
 def result_views(buf: np.ndarray, T: int, n: int, m: int) -> tuple[np.ndarray, ...]:
     """Views ``(u, g, zul, zuu, x, lam, zxl, zxu)`` of a result buffer (no copies).
 
-    ``x`` has shape ``(T + 1, n)``; ``lam``, ``zxl`` and ``zxu`` have shape ``(T, n)``
-    (rows for ``x_1 .. x_T``).
+    ``buf`` has shape ``(..., result_size(T, n, m))`` (one result, or a batch of
+    them); ``u, g, zul, zuu`` get shape ``(..., T, m)`` and ``x, lam, zxl, zxu``
+    ``(..., T + 1, n)`` (row 0 of the last three unused).
+
+    Example:
+        >>> import numpy as np
+        >>> views = result_views(np.zeros((5, result_size(3, 2, 1))), 3, 2, 1)
+        >>> views[0].shape, views[5].shape
+        ((5, 3, 1), (5, 4, 2))
     """
-    k, s = 4 * T * m, (T + 1) * n
-    u, g, zul, zuu = buf[:k].reshape(4, T, m)
-    lam, zxl, zxu = buf[k + s :].reshape(3, T + 1, n)[:, 1:]
-    return u, g, zul, zuu, buf[k : k + s].reshape(T + 1, n), lam, zxl, zxu
+    lead = buf.shape[:-1]
+    k, s = T * m, (T + 1) * n
+    stage = [buf[..., j * k : (j + 1) * k].reshape(*lead, T, m) for j in range(4)]
+    state = [
+        buf[..., 4 * k + j * s : 4 * k + (j + 1) * s].reshape(*lead, T + 1, n) for j in range(4)
+    ]
+    return (*stage, *state)

@@ -69,9 +69,7 @@ def solve_mpc(
         _NO_TRACE if trace is None else trace,
         default_options() if opts is None else opts, buf, general,
     )  # fmt: skip
-    u, g, zul, zuu, x, _lam, _zxl, _zxu = result_views(buf, T, n, m)
-    k, s = 4 * T * m, (T + 1) * n
-    lam, zxl, zxu = buf[k + s :].reshape(3, T + 1, n)
+    u, g, zul, zuu, x, lam, zxl, zxu = result_views(buf, T, n, m)
     return (code, iters, u, x, lam, zul, zuu, zxl, zxu, nuE, g, kkt, polished, mu, J, viol)
 
 
